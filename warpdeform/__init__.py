@@ -44,9 +44,10 @@ _LAZY = {
     # rigs and export
     "load_gltf": "io",
     "export_animation": "export",
+    "export_many": "batch",
 }
 
-_SUBMODULES = {"usd", "mesh", "device", "io", "twist", "cli", "demos", "ffd", "skinning", "skeleton", "shape_matching", "export", "usdskel"}
+_SUBMODULES = {"usd", "mesh", "device", "io", "twist", "cli", "demos", "ffd", "skinning", "skeleton", "shape_matching", "export", "usdskel", "batch"}
 
 __all__ = sorted(_LAZY) + ["__version__"]
 

@@ -118,6 +118,36 @@ def _cmd_skin(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_batch(args: argparse.Namespace) -> int:
+    from . import batch
+
+    if args.jobs is None and not args.warm:
+        raise ValueError("batch needs a JOBS file (.json or .csv), or --warm")
+    if args.scheduler is not None and args.workers is not None:
+        raise ValueError("--workers starts a local cluster; it cannot be combined with --scheduler")
+    jobs = batch.load_jobs(args.jobs) if args.jobs is not None else None
+    t0 = time.perf_counter()
+    with batch.connect(args.scheduler, workers=args.workers) as client:
+        if args.warm:
+            for host in batch.warm_workers(client):
+                print(f"warmed {host['host']} (worker {host['worker']}): {', '.join(host['devices'])} in {host['seconds']:.1f} s")
+        if jobs is None:
+            return 0
+        reports = batch.export_many(jobs, client=client, retries=args.retries, force=args.force, progress=not args.quiet)
+    seconds = time.perf_counter() - t0
+    print(batch.format_report(reports))
+    print(f"{seconds:.1f} s")
+    if args.report:
+        from .usd import _temp_path
+
+        out = os.path.abspath(args.report)
+        tmp = _temp_path(out)
+        with open(tmp, "w", encoding="utf-8") as f:
+            json.dump({"seconds": seconds, "jobs": [r.as_dict() for r in reports]}, f, indent=2)
+        os.replace(tmp, out)
+    return 0 if all(r.ok for r in reports) else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="warpdeform", description="Shape-deformation kernels in NVIDIA Warp, with USD export.")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
@@ -151,6 +181,18 @@ def build_parser() -> argparse.ArgumentParser:
     skin.add_argument("--frames", type=int, default=None, help="export at most this many frames (a preview)")
     skin.add_argument("--quiet", action="store_true", help="no progress bar")
     skin.set_defaults(func=_cmd_skin)
+
+    batch = sub.add_parser("batch", help="export many (rig, animation, method) jobs on a Dask cluster")
+    batch.add_argument("jobs", nargs="?", help="job file: a JSON list of objects or a CSV with columns rig, out, method, animation, "
+                       "fps, usdskel, device, skin, max_frames (paths relative to the file)")
+    batch.add_argument("--scheduler", default=None, help="tcp://HOST:PORT of a running Dask scheduler (default: a local cluster)")
+    batch.add_argument("--workers", type=int, default=None, help="worker processes of the local cluster (default: one per core)")
+    batch.add_argument("--retries", type=int, default=2, help="runs of a failed job after the first (default: 2)")
+    batch.add_argument("--force", action="store_true", help="export even where a complete output exists")
+    batch.add_argument("--warm", action="store_true", help="compile Warp's kernels on every worker machine first (without JOBS: only that)")
+    batch.add_argument("--report", default=None, help="also write the per-job report to this JSON file")
+    batch.add_argument("--quiet", action="store_true", help="no progress bar")
+    batch.set_defaults(func=_cmd_batch)
     return parser
 
 
