@@ -23,18 +23,20 @@ algorithm vectorized over memberships with ``np.add.reduceat`` and a batched ``n
 float64, run in the same process only up to ``--numpy-max`` memberships (default 3M: beyond
 that a step takes seconds and gigabytes). Ratios are printed last: Warp over numpy, and graph
 replay over plain launches.
+
+``run()`` returns the measurements as rows (``_common.row``) for ``run.py``; its ``cases`` are
+``(mode, particles, clusters)`` tuples.
 """
 
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
-from _common import median_time
+from _common import median_time, row as make_row
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -109,10 +111,20 @@ class NumpyStep:
 
 
 # ------------------------------------------------------------------------------ timing
+_CLUSTERS: dict = {}  # (n, clusters) -> (points, ClusterSet, seconds): the last one built, reused across modes
+
+
 def bench_case(n: int, clusters: int, mode: str, device, repeats: int, numpy_max: int) -> dict:
     pts = grid_points(n)
     t0 = time.perf_counter()
-    cs = clusters_for(pts, clusters)
+    if (n, clusters) in _CLUSTERS:
+        cs, built = _CLUSTERS[(n, clusters)]
+    else:
+        cs = clusters_for(pts, clusters)
+        built = time.perf_counter() - t0
+        _CLUSTERS.clear()
+        _CLUSTERS[(n, clusters)] = (cs, built)
+    t0 = time.perf_counter() - built
     model = wd.ShapeMatching(pts, clusters=cs, mode=mode, alpha=0.5, beta=0.5, device=device)
     setup = time.perf_counter() - t0
     rng = np.random.default_rng(0)
@@ -127,7 +139,8 @@ def bench_case(n: int, clusters: int, mode: str, device, repeats: int, numpy_max
     one = time.perf_counter() - t1
     k = int(min(100, max(1, 0.3 / max(one, 1e-6))))
     warp_t = median_time(lambda: model.simulate(state, DT, k), repeats, sync=sync) / k
-    row = dict(n=model.particle_count, clusters=model.cluster_count, memberships=model.membership_count, mode=mode, setup=setup, warp=warp_t)
+    row = dict(n=model.particle_count, clusters=model.cluster_count, memberships=model.membership_count, mode=mode, setup=setup,
+               warp=warp_t, repeats=repeats)
     try:
         graph = model.capture(state, DT, steps=k)
         graph.launch()
@@ -145,6 +158,50 @@ def bench_case(n: int, clusters: int, mode: str, device, repeats: int, numpy_max
         kn = int(min(20, max(1, 0.5 / max(one_np, 1e-6))))
         row["numpy"] = median_time(lambda: [ref.step(x, v, DT) for _ in range(kn)], max(1, min(repeats, 3))) / kn
     return row
+
+
+def case_label(mode: str, particles: int, clusters: int) -> str:
+    """``"rigid, cluster per particle"`` (the particle sweep) or ``"rigid, 100 clusters"``."""
+    return f"{mode}, cluster per particle" if clusters == particles else f"{mode}, {clusters:,} clusters"
+
+
+def rows_of(r: dict, device, label: str) -> list[dict]:
+    """``bench_case``'s dict as rows (see ``_common``): ``warp``/``step``, ``warp``/``step-graph``
+    (``speedup`` there: plain / graph time) and ``numpy``/``step`` (``speedup``: numpy / warp)."""
+    common = dict(device=str(device), size=r["n"], unit="particle-steps/s", memberships=r["memberships"],
+                  clusters=r["clusters"], mode=r["mode"], setup_seconds=r["setup"])
+    out = [make_row("shape_matching", label, "warp", "step", seconds=r["warp"], repeats=r["repeats"], **common)]
+    if r["graph"] is not None:
+        out.append(make_row("shape_matching", label, "warp", "step-graph", seconds=r["graph"], repeats=r["repeats"],
+                            speedup=r["warp"] / r["graph"], **common))
+    if r["numpy"] is not None:
+        out.append(make_row("shape_matching", label, "numpy", "step", seconds=r["numpy"], repeats=min(r["repeats"], 3),
+                            speedup=r["numpy"] / r["warp"], **{**common, "device": "cpu"}))
+    return out
+
+
+def default_cases(modes, quick: bool) -> list[tuple[str, int, int]]:
+    """(mode, particles, clusters): per-particle lattice clusters over 10k / 100k / 1M particles
+    (``quick``: 10k / 100k), and 1 / 100 / 10k clusters over 100k particles."""
+    sizes = [10_000, 100_000] if quick else [10_000, 100_000, 1_000_000]
+    cases = [(n, n) for n in sizes] + [(100_000, c) for c in (1, 100, 10_000)]
+    return [(mode, n, c) for mode in modes for n, c in cases]
+
+
+def run(device=None, *, cases=None, quick: bool = False, repeats: int | None = None, numpy_max: int = 3_000_000,
+        log=None) -> list[dict]:
+    """Measure each ``(mode, particles, clusters)`` case (default: :func:`default_cases` for
+    every mode); returns rows (see :func:`rows_of`). ``log(row)`` is called after each row."""
+    device = wd.get_device(device)
+    cases = default_cases(wd.shape_matching.MODES, quick) if cases is None else cases
+    repeats = repeats or (3 if quick else 7)
+    log = log or (lambda r: None)
+    rows = []
+    for mode, n, c in cases:
+        for r in rows_of(bench_case(n, c, mode, device, repeats, numpy_max), device.alias, case_label(mode, n, c)):
+            rows.append(r)
+            log(r)
+    return rows
 
 
 def fmt_rate(n: int, t: float | None) -> str:

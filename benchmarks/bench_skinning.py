@@ -25,18 +25,20 @@ queued copies per timing) and reports each method's effective bandwidth: the byt
 move once (rest point 12 B, indices and weights 8k B, skinned point 12 B) over the device time of
 one frame, taken from ``deform`` (device-side transforms, ``out=``) captured once in a CUDA graph
 and replayed 20 times per timing, against the copy's (2 x bytes / time). Baselines are skipped where a package is missing (the GPU machine has no
-usd-core or libigl) and above ``--baseline-max`` vertices.
+usd-core or libigl) and above ``--baseline-max`` vertices. ``--normals`` adds DQS k=4 with
+normals (the real-time frame of ``run.py``).
+
+``run()`` returns the measurements as rows (``_common.row``) for ``run.py``; ``CASES`` lists the
+cases (add one there to benchmark it).
 """
 
 from __future__ import annotations
 
 import argparse
 import math
-import statistics
-import time
 
 import numpy as np
-from _common import copy_bandwidth, median_time
+from _common import batch_time, copy_bandwidth, find, have, median_time, row
 
 
 # ------------------------------------------------------------------------------------ data
@@ -144,31 +146,153 @@ def igl_stack(M):
 
 
 # ------------------------------------------------------------------------------------ timing
-def batch_time(fn, sync, *, calls: int = 20, batches: int = 5) -> float:
-    """Median over ``batches`` of (time of ``calls`` back-to-back calls, one sync at the end) /
-    ``calls``: the device's time per call once launch latency is hidden by queueing."""
-    fn()
-    sync()
-    times = []
-    for _ in range(batches):
-        t0 = time.perf_counter()
-        for _ in range(calls):
-            fn()
-        sync()
-        times.append((time.perf_counter() - t0) / calls)
-    return statistics.median(times)
-
-
-def graph_time(s, M_device, method, out, device) -> float:
+def graph_time(s, M_device, method, out, device, normals_out=None) -> float:
     """Per-frame device time of ``deform`` replayed from a captured CUDA graph (the joint kernel
     plus the vertex kernel, no host work): possible because a frame with device-side transforms
     and ``out=`` allocates and synchronizes nothing."""
     import warp as wp
 
-    s.deform(M_device, method=method, out=out)  # compiled and allocated before capture
+    kw = {} if normals_out is None else {"normals_out": normals_out}
+    s.deform(M_device, method=method, out=out, **kw)  # compiled and allocated before capture
     with wp.ScopedCapture(device=device) as capture:
-        s.deform(M_device, method=method, out=out)
+        s.deform(M_device, method=method, out=out, **kw)
     return batch_time(lambda: wp.capture_launch(capture.graph), lambda: wp.synchronize_device(device))
+
+
+# method, influences per vertex, with normals (baselines run for the cases without normals);
+# add a case here to benchmark it (run.py picks the list up)
+CASES = [
+    dict(method="lbs", k=4, normals=False),
+    dict(method="lbs", k=8, normals=False),
+    dict(method="dqs", k=4, normals=False),
+    dict(method="dqs", k=8, normals=False),
+    dict(method="dqs", k=4, normals=True),
+]
+
+
+def case_label(case: dict) -> str:
+    return f"{case['method']} k={case['k']}" + (" + normals" if case["normals"] else "")
+
+
+def default_sizes(device, quick: bool) -> list[int]:
+    if quick:
+        return [10_000]
+    return [10_000, 100_000, 1_000_000] + ([10_000_000] if device.is_cuda else [])
+
+
+def bytes_per_vertex(case: dict) -> int:
+    """Rest point 12 B, k indices and weights 8k B, skinned point 12 B (normals: 24 B more)."""
+    return 24 + 8 * case["k"] + (24 if case["normals"] else 0)
+
+
+def run(device=None, *, sizes=None, quick: bool = False, cases=None, joints: int = 64, order: str = "coherent",
+        baseline_max: int = 1_000_000, repeats: int | None = None, graphs: bool | None = None, log=None) -> list[dict]:
+    """Measure every case at every size; returns rows (see ``_common``).
+
+    Per case and size: ``warp``/``frame`` (``Skinning.deform(numpy transforms, out=device_array)``
+    end to end, synchronized); on CUDA ``warp``/``graph`` (the frame with device-side transforms
+    replayed from a CUDA graph: device time and effective bandwidth); up to ``baseline_max``
+    vertices and for cases without normals, ``numpy``, ``usdskel`` (serial), ``usdskel_mt``
+    (threaded) and, for LBS, ``libigl``, each with ``speedup`` = baseline / warp frame and ``err``
+    its largest difference to Warp. Baselines whose package is missing are skipped. ``log(row)``
+    is called after each row.
+    """
+    import warp as wp
+
+    from warpdeform.device import get_device
+    from warpdeform.skinning import Skinning
+
+    device = get_device(device)
+    sizes = sizes or default_sizes(device, quick)
+    cases = CASES if cases is None else cases
+    graphs = device.is_cuda if graphs is None else graphs
+    sync = lambda: wp.synchronize_device(device)  # noqa: E731
+    log = log or (lambda r: None)
+    have_usd, have_igl = have("pxr"), have("igl")
+    if have_usd:
+        from pxr import Gf, UsdSkel, Vt
+    rows = []
+
+    def add(r):
+        rows.append(r)
+        log(r)
+        return r
+
+    for n in sizes:
+        reps = repeats or (3 if quick else max(3, min(25, int(3e7 / n))))
+        base_reps = max(3, reps // 3)
+        for k in sorted({c["k"] for c in cases}):
+            points, indices, weights = make_problem(n, k, joints, order=order)
+            M = random_rigid(joints, seed=n + k)
+            M_dev = wp.array(M.astype(np.float32), dtype=wp.mat44, device=device) if graphs else None
+            baseline = n <= baseline_max
+            if baseline and have_usd:
+                vt_idx = Vt.IntArray.FromNumpy(indices.reshape(-1))
+                vt_w = Vt.FloatArray.FromNumpy(weights.reshape(-1))
+                vt_M = Vt.Matrix4fArray.FromNumpy(np.ascontiguousarray(M.transpose(0, 2, 1), dtype=np.float32))  # row-vector
+                bind = Gf.Matrix4f(1.0)
+            L = T = None
+            out = wp.empty(n, dtype=wp.vec3, device=device)
+            plain = None
+            for case in (c for c in cases if c["k"] == k):
+                method, with_normals = case["method"], case["normals"]
+                label = case_label(case)
+                common = dict(device=device.alias, size=n, bytes_per_item=bytes_per_vertex(case))
+                if with_normals:
+                    nrm = np.random.default_rng(1).normal(size=(n, 3)).astype(np.float32)
+                    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+                    s = Skinning(points, indices, weights, normals=nrm, joint_count=joints, device=device)
+                    out_n = wp.empty(n, dtype=wp.vec3, device=device)
+                    frame = lambda s=s, m=method, o=out_n: s.deform(M, method=m, out=out, normals_out=o)  # noqa: E731
+                else:
+                    if plain is None:
+                        plain = Skinning(points, indices, weights, joint_count=joints, device=device)
+                    s, out_n = plain, None
+                    frame = lambda s=s, m=method: s.deform(M, method=m, out=out)  # noqa: E731
+                frame()  # warm-up (compile)
+                t_warp = median_time(frame, reps, sync=sync)
+                # check against numpy once (float32 both sides), on the first 200k vertices
+                m = min(n, 200_000)
+                fn = numpy_lbs if method == "lbs" else numpy_dqs
+                ref = fn(points[:m], indices[:m], weights[:m], M)
+                frame()
+                mine = out.numpy()
+                err = float(np.abs(mine[:m] - ref).max())
+                add(row("skinning", label, "warp", "frame", seconds=t_warp, repeats=reps, err=err, **common))
+                if graphs:
+                    try:
+                        t_g = graph_time(s, M_dev, method, out, device, normals_out=out_n)
+                        add(row("skinning", label, "warp", "graph", seconds=t_g, repeats=5, **common))
+                    except Exception as exc:  # graph capture unavailable: say so, go on
+                        print(f"  (graph capture of {label} failed: {exc})")
+                if not baseline or with_normals:
+                    continue
+                base = dict(device="cpu", size=n)
+                t = median_time(lambda: fn(points, indices, weights, M), base_reps)
+                add(row("skinning", label, "numpy", "call", seconds=t, repeats=base_reps, speedup=t / t_warp, err=err, **base))
+                if have_usd:
+                    token = UsdSkel.Tokens.classicLinear if method == "lbs" else UsdSkel.Tokens.dualQuaternion
+                    fresh = lambda: Vt.Vec3fArray.FromNumpy(points)  # noqa: E731
+                    P = fresh()
+                    UsdSkel.SkinPoints(token, bind, vt_M, vt_idx, vt_w, k, P, True)
+                    err_usd = float(np.abs(np.asarray(P) - mine).max())
+                    for serial, impl in ((True, "usdskel"), (False, "usdskel_mt")):
+                        t = median_time(
+                            lambda P, ser=serial: UsdSkel.SkinPoints(token, bind, vt_M, vt_idx, vt_w, k, P, ser),
+                            base_reps,
+                            setup=fresh,
+                        )
+                        add(row("skinning", label, impl, "call", seconds=t, repeats=base_reps, speedup=t / t_warp,
+                                err=err_usd, **base))
+                if have_igl and method == "lbs":
+                    if L is None:
+                        L = igl_lbs_operator(points, indices, weights, joints)
+                        T = igl_stack(M)
+                    t = median_time(lambda: L @ T, base_reps)
+                    err_igl = float(np.abs(L @ T - mine).max())
+                    add(row("skinning", label, "libigl", "call", seconds=t, repeats=base_reps, speedup=t / t_warp,
+                            err=err_igl, **base))
+    return rows
 
 
 def main() -> None:
@@ -178,6 +302,7 @@ def main() -> None:
     ap.add_argument("--joints", type=int, default=64)
     ap.add_argument("--sizes", default=None, help="comma-separated vertex counts")
     ap.add_argument("--influences", default="4,8")
+    ap.add_argument("--normals", action="store_true", help="also DQS with normals (k=4)")
     ap.add_argument("--joint-order", choices=("coherent", "random"), default="coherent",
                     help="joints of neighbouring vertices: shared as in real meshes (default) or random")
     ap.add_argument("--baseline-max", type=int, default=1_000_000, help="largest size the CPU baselines run at")
@@ -196,41 +321,23 @@ def main() -> None:
         ap.error(f"--joints must be at least 1, got {args.joints}")
     if args.baseline_max < 0:
         ap.error(f"--baseline-max must be >= 0, got {args.baseline_max}")
-    args.sizes_list = positive_list("--sizes", args.sizes) if args.sizes else None
-    args.ks_list = positive_list("--influences", args.influences)
+    sizes = positive_list("--sizes", args.sizes) if args.sizes else None
+    ks = positive_list("--influences", args.influences)
+    cases = [dict(method=m, k=k, normals=False) for k in ks for m in ("lbs", "dqs")]
+    if args.normals:
+        cases.append(dict(method="dqs", k=4, normals=True))
+
+    import os
+    import platform
 
     import warp as wp
 
     import warpdeform
     from warpdeform.device import device_name, get_device
-    from warpdeform.skinning import Skinning
 
     device = get_device(args.device)
-    if args.sizes_list:
-        sizes = args.sizes_list
-    elif args.quick:
-        sizes = [10_000]
-    else:
-        sizes = [10_000, 100_000, 1_000_000] + ([10_000_000] if device.is_cuda else [])
-    ks = args.ks_list
-    sync = lambda: wp.synchronize_device(device)  # noqa: E731
-
-    try:
-        from pxr import UsdSkel, Vt
-
-        have_usd = True
-    except ImportError:
-        have_usd = False
-    try:
-        import igl  # noqa: F401
-
-        have_igl = True
-    except ImportError:
-        have_igl = False
-
-    import os
-    import platform
-
+    sizes = sizes or default_sizes(device, args.quick)
+    have_usd, have_igl = have("pxr"), have("igl")
     print(f"warpdeform {warpdeform.__version__}, Warp {wp.__version__}; device: {device_name(device)}; "
           f"host: {platform.processor() or platform.machine()}, {os.cpu_count()} cores")
     print(f"joints: {args.joints} ({args.joint_order} order); sizes: {sizes}; influences: {ks}; "
@@ -240,76 +347,39 @@ def main() -> None:
         copy_bw = copy_bandwidth(device)
         print(f"device-to-device copy bandwidth: {copy_bw / 1e9:.0f} GB/s")
 
-    rows = []
-    for n in sizes:
-        repeats = 3 if args.quick else max(3, min(25, int(3e7 / n)))
-        for k in ks:
-            points, indices, weights = make_problem(n, k, args.joints, order=args.joint_order)
-            M = random_rigid(args.joints, seed=n + k)
-            s = Skinning(points, indices, weights, joint_count=args.joints, device=device)
-            out = wp.empty(n, dtype=wp.vec3, device=device)
-            baseline = n <= args.baseline_max
-            if baseline and have_usd:
-                vt_idx = Vt.IntArray.FromNumpy(indices.reshape(-1))
-                vt_w = Vt.FloatArray.FromNumpy(weights.reshape(-1))
-                vt_M = Vt.Matrix4fArray.FromNumpy(np.ascontiguousarray(M.transpose(0, 2, 1), dtype=np.float32))  # row-vector
-                from pxr import Gf
+    pending: list[dict] = []
 
-                bind = Gf.Matrix4f(1.0)
-            if baseline and have_igl:
-                L = igl_lbs_operator(points, indices, weights, args.joints)
-                T = igl_stack(M)
-            for method in ("lbs", "dqs"):
-                r = {"method": method, "k": k, "n": n}
-                r["warp"] = median_time(lambda: s.deform(M, method=method, out=out), repeats, sync=sync)
-                # check against numpy once (float32 both sides), on the first 200k vertices
-                m = min(n, 200_000)
-                ref = (numpy_lbs if method == "lbs" else numpy_dqs)(points[:m], indices[:m], weights[:m], M)
-                s.deform(M, method=method, out=out)
-                r["err"] = float(np.abs(out.numpy()[:m] - ref).max())
-                if baseline:
-                    fn = numpy_lbs if method == "lbs" else numpy_dqs
-                    r["numpy"] = median_time(lambda: fn(points, indices, weights, M), max(3, repeats // 3))
-                    if have_usd:
-                        token = UsdSkel.Tokens.classicLinear if method == "lbs" else UsdSkel.Tokens.dualQuaternion
-                        fresh = lambda: Vt.Vec3fArray.FromNumpy(points)  # noqa: E731
-                        for serial in (True, False):
-                            key = "usdskel" if serial else "usdskel_mt"
-                            r[key] = median_time(
-                                lambda P, ser=serial: UsdSkel.SkinPoints(token, bind, vt_M, vt_idx, vt_w, k, P, ser),
-                                max(3, repeats // 3),
-                                setup=fresh,
-                            )
-                        P = fresh()
-                        UsdSkel.SkinPoints(token, bind, vt_M, vt_idx, vt_w, k, P, True)
-                        r["err_usd"] = float(np.abs(np.asarray(P) - out.numpy()).max())
-                    if have_igl and method == "lbs":
-                        r["libigl"] = median_time(lambda: L @ T, max(3, repeats // 3))
-                if copy_bw:
-                    M_dev = wp.array(M.astype(np.float32), dtype=wp.mat44, device=device)
-                    try:
-                        r["graph"] = graph_time(s, M_dev, method, out, device)
-                    except Exception as exc:  # graph capture unavailable: queue launches instead
-                        print(f"  (graph capture failed: {exc}; timing queued launches)")
-                        r["graph"] = batch_time(lambda: s.deform(M_dev, method=method, out=out), sync)
-                    r["gbs"] = (12 + 8 * k + 12) * n / r["graph"]
-                rows.append(r)
-                print(_row(r, copy_bw), flush=True)
+    def flush():
+        if pending:
+            print(_line(pending, copy_bw), flush=True)
+            pending.clear()
 
+    def log(r):
+        if pending and (r["case"], r["size"]) != (pending[0]["case"], pending[0]["size"]):
+            flush()
+        pending.append(r)
+
+    run(device, sizes=sizes, quick=args.quick, cases=cases, joints=args.joints, order=args.joint_order,
+        baseline_max=args.baseline_max, log=log)
+    flush()
     print("\nmedians in ms; x = baseline time / warp time (higher: warp faster); err = max |warp - baseline|")
     if copy_bw:
         print("graph: device time of one frame (joint + vertex kernel) from a replayed CUDA graph; GB/s from it")
 
 
-def _row(r: dict, copy_bw: float | None) -> str:
-    w = r["warp"]
-    parts = [f"{r['method']:<3} k={r['k']} n={r['n']:>9,}  warp {w * 1e3:9.3f} ms"]
+def _line(rows: list[dict], copy_bw: float | None) -> str:
+    """One printed line for the rows of one (case, size)."""
+    w = find(rows, impl="warp", timing="frame")
+    parts = [f"{w['case']:<15} n={w['size']:>9,}  warp {w['seconds'] * 1e3:9.3f} ms"]
     for key, label in (("numpy", "numpy"), ("usdskel", "usdskel"), ("usdskel_mt", "usdskel-mt"), ("libigl", "libigl")):
-        if key in r:
-            parts.append(f"{label} {r[key] * 1e3:9.3f} ms ({r[key] / w:5.1f}x)")
-    if "gbs" in r:
-        parts.append(f"graph {r['graph'] * 1e3:8.3f} ms: {r['gbs'] / 1e9:6.0f} GB/s = {100 * r['gbs'] / copy_bw:4.0f}% of copy")
-    parts.append(f"err {r['err']:.1e}" + (f" / usd {r['err_usd']:.1e}" if "err_usd" in r else ""))
+        r = find(rows, impl=key)
+        if r:
+            parts.append(f"{label} {r['seconds'] * 1e3:9.3f} ms ({r['speedup']:5.1f}x)")
+    g = find(rows, timing="graph")
+    if g and copy_bw:
+        parts.append(f"graph {g['seconds'] * 1e3:8.3f} ms: {g['bandwidth'] / 1e9:6.0f} GB/s = {100 * g['bandwidth'] / copy_bw:4.0f}% of copy")
+    usd = find(rows, impl="usdskel")
+    parts.append(f"err {w['err']:.1e}" + (f" / usd {usd['err']:.1e}" if usd else ""))
     return " | ".join(parts)
 
 
