@@ -99,3 +99,220 @@ def upsample_rig(rig: Any, vertex_count: int = 100_000) -> Any:
     indices, weights = limit_influences(None, weights[first], k)
     mesh = Mesh(points[first], inverse[local_faces].astype(np.int32))
     return replace(rig, mesh=mesh, joint_indices=indices, joint_weights=weights, normals=None, name=f"{rig.name}_x{s * s}")
+
+
+def load_rig(vertex_count: int) -> tuple[Any, str, str]:
+    """The benchmark rig, its clip and a description: the upsampled Fox ("Survey") when the
+    shared assets are present, else tests/data/RiggedSimple.glb upsampled the same way."""
+    from warpdeform.io import load_gltf
+
+    if FOX.is_file():
+        rig, clip, label = load_gltf(FOX), "Survey", "Fox.glb (24 joints, k=4), clip Survey"
+    else:
+        source = Path(__file__).resolve().parents[1] / "tests" / "data" / "RiggedSimple.glb"
+        rig = load_gltf(source)
+        clip, label = None, "RiggedSimple.glb (2 joints; the shared Fox.glb was not found)"
+    fine = upsample_rig(rig, vertex_count)
+    return fine, clip, f"{label}, refined to {fine.mesh.vertex_count} vertices / {fine.mesh.face_count} triangles"
+
+
+class _NullWriter:
+    """Stands in for PointCacheWriter where usd-core is missing: takes each frame's host arrays
+    and copies the points (what FromNumpy would read), so the frame loop is timed without USD."""
+
+    def __init__(self, n: int):
+        self._sink = np.empty((n, 3), np.float32)
+        self.frame_count = 0
+
+    def write(self, points: Any, *, normals: Any = None) -> float:
+        if hasattr(points, "numpy"):
+            points = points.numpy()
+        np.copyto(self._sink, points)
+        self.frame_count += 1
+        return float(self.frame_count)
+
+
+def _time_ours(rig: Any, clip: Any, out: str, *, device: str, method: str, fps: float, frames: int, overlap: bool, usd: bool) -> float:
+    """Wall seconds of one bake: ``export_animation`` (sampling, skinning, writing, saving), or
+    without usd-core the same frame loop into a :class:`_NullWriter`."""
+    import warp as wp
+
+    from warpdeform import export as E
+
+    if usd:
+        t0 = time.perf_counter()
+        summary = E.export_animation(rig, out, animation=clip, method=method, fps=fps, device=device, progress=False,
+                                     overlap=overlap, max_frames=frames)
+        seconds = time.perf_counter() - t0
+        assert summary["frames"] == frames and summary["overlap"] is overlap
+        return seconds
+    from warpdeform import Skinning
+    from warpdeform.usdskel import animation_time_codes
+
+    anim = rig.animation(clip)
+    dev = wp.get_device(device)
+    wp.synchronize_device(dev)
+    t0 = time.perf_counter()
+    times, _ = animation_time_codes(anim, fps, frames)
+    transforms = rig.skinning_transforms(anim.sample_many(times))
+    skinning = Skinning(rig.mesh.vertices, rig.joint_indices, rig.joint_weights, method=method,
+                        joint_count=rig.skeleton.joint_count, device=dev)
+    sink = _NullWriter(rig.mesh.vertex_count)
+    if not overlap:
+        E._bake_serial(skinning, transforms, sink, False)
+    elif dev.is_cuda:
+        E._bake_overlapped_cuda(skinning, transforms, sink, False)
+    else:
+        E._bake_overlapped_threaded(skinning, transforms, sink, False)
+    wp.synchronize_device(dev)
+    return time.perf_counter() - t0
+
+
+def _bake_usdskel(skel_path: str, out: str, codes: np.ndarray) -> float:
+    """Wall seconds of UsdSkel's own bake of the UsdSkel file ``skel_path`` (copied to ``out``
+    untimed): ``Usd.Stage.Open``, ``UsdSkel.BakeSkinning`` over ``[codes[0], codes[-1]]``,
+    ``Save()`` of the .usdc."""
+    import shutil
+
+    from pxr import Gf, Usd, UsdSkel
+
+    shutil.copyfile(skel_path, out)
+    t0 = time.perf_counter()
+    stage = Usd.Stage.Open(out)
+    if not UsdSkel.BakeSkinning(stage.Traverse(), Gf.Interval(float(codes[0]), float(codes[-1]))):
+        raise RuntimeError("UsdSkel.BakeSkinning reported failure")
+    stage.GetRootLayer().Save()
+    seconds = time.perf_counter() - t0
+    del stage
+    return seconds
+
+
+def _compare(ours_path: str, baked_path: str, frames: list[int]) -> float:
+    """Largest |ours - UsdSkel| over the points of ``frames`` (time codes of both files)."""
+    from pxr import Sdf, Usd, UsdGeom
+
+    from warpdeform.usd import read_point_cache
+
+    ours = read_point_cache(ours_path)
+    layer = Sdf.Layer.FindOrOpen(baked_path)
+    layer.Reload(force=True)
+    stage = Usd.Stage.Open(layer)
+    points = UsdGeom.Mesh(stage.GetPrimAtPath("/Root/Mesh")).GetPointsAttr()
+    worst = 0.0
+    for f in frames:
+        theirs = np.asarray(points.Get(float(ours.times[f])), dtype=np.float64)
+        worst = max(worst, float(np.abs(theirs - ours.points[f]).max()))
+    return worst
+
+
+def run(device: str = "cpu", quick: bool = False, *, vertices: int = 100_000, fps: float = 30.0,
+        repeats: int | None = None, methods: tuple[str, ...] | None = None) -> dict:
+    """Time the three sides on ``device``; returns ``{"rows": [...], "notes": [...]}`` (see the
+    module docstring). ``quick``: 20k vertices, 24 frames, one repeat, LBS only."""
+    import platform
+
+    import warp as wp
+
+    from warpdeform.device import device_name
+    from warpdeform.usdskel import animation_time_codes, write_skinned_animation
+
+    if quick:
+        vertices, repeats, methods, frame_cap = min(vertices, 20_000), repeats or 1, methods or ("lbs",), 24
+    else:
+        repeats, methods, frame_cap = repeats or 3, methods or ("lbs", "dqs"), None
+    try:
+        import pxr  # noqa: F401
+
+        usd = True
+    except ImportError:
+        usd = False
+    rig, clip, label = load_rig(vertices)
+    anim = rig.animation(clip)
+    times, codes = animation_time_codes(anim, fps, frame_cap)
+    frames = len(times)
+    dev_label = device_name(device)
+    scale = float(np.abs(rig.mesh.vertices).max())
+    notes = [
+        f"rig: {label}; {frames} frames at {fps:g} fps; machine: {platform.processor() or platform.machine()}, "
+        f"{os.cpu_count()} cores; Warp {wp.__version__}",
+        "seconds: wall time of the whole bake (warpdeform: export_animation, from sampling the clip to the renamed .usdc; "
+        "UsdSkel: Stage.Open + UsdSkel.BakeSkinning + Save of the UsdSkel file written by write_skinned_animation); "
+        f"median of {repeats}; ratio = warpdeform fps / UsdSkel fps for the same method (>1: warpdeform faster)",
+    ]
+    if usd:
+        from pxr import Usd, Work
+
+        version = Usd.GetVersion()  # (0, 26, 11) for 26.11
+        notes.append(f"OpenUSD {'.'.join(map(str, version[1:] if version[0] == 0 else version))}, UsdSkel bake on {Work.GetConcurrencyLimit()} worker threads")
+    else:
+        notes.append("usd-core is not installed: the UsdSkel baseline is skipped and warpdeform's frame loop is timed "
+                     "writing into a null sink (host copy of each frame) instead of a .usdc")
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for method in methods:
+            # warm-up (kernel compilation, first stage) outside the timing
+            _time_ours(rig, clip, os.path.join(tmp, "warm.usdc"), device=device, method=method, fps=fps, frames=min(frames, 2),
+                       overlap=True, usd=usd)
+            skel = os.path.join(tmp, f"skel-{method}.usdc")
+            if usd:
+                write_skinned_animation(skel, rig, clip, method=method, fps=fps, max_frames=frame_cap)
+            sides = [("warpdeform serial", False), ("warpdeform overlap", True)] + ([("usdskel-bake", None)] if usd else [])
+            seconds: dict[str, list[float]] = {name: [] for name, _ in sides}
+            for r in range(repeats):
+                for name, overlap in sides[r % len(sides):] + sides[: r % len(sides)]:  # rotate who goes first
+                    out = os.path.join(tmp, f"{name.replace(' ', '-')}-{method}-{r}.usdc")
+                    if overlap is None:
+                        seconds[name].append(_bake_usdskel(skel, out, codes))
+                    else:
+                        seconds[name].append(_time_ours(rig, clip, out, device=device, method=method, fps=fps, frames=frames,
+                                                        overlap=overlap, usd=usd))
+            med = {name: statistics.median(ts) for name, ts in seconds.items()}
+            base = frames / med["usdskel-bake"] if usd else None
+            for name, _ in sides:
+                fps_side = frames / med[name]
+                rows.append({
+                    "name": f"{name} {method}", "device": "cpu (UsdSkel)" if name == "usdskel-bake" else dev_label,
+                    "vertices": rig.mesh.vertex_count, "frames": frames, "seconds": med[name], "fps": fps_side,
+                    "baseline": "usdskel-bake", "ratio": None if base is None else fps_side / base,
+                })
+            if usd:
+                last = repeats - 1
+                ours = os.path.join(tmp, f"warpdeform-overlap-{method}-{last}.usdc")
+                baked = os.path.join(tmp, f"usdskel-bake-{method}-{last}.usdc")
+                err = _compare(ours, baked, [0, frames // 2, frames - 1])
+                ok = err <= 1e-5 * scale
+                notes.append(f"{method}: max |warpdeform - UsdSkel bake| on frames 0, {frames // 2}, {frames - 1} = {err:.3g} "
+                             f"({err / scale:.2g} of the model size {scale:.3g}): {'same points' if ok else 'MISMATCH'}")
+                if not ok:
+                    raise AssertionError(notes[-1])
+    return {"rows": rows, "notes": notes}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--vertices", type=int, default=100_000)
+    ap.add_argument("--fps", type=float, default=30.0, help="clip sampling rate (30: 103 frames of the Fox's Survey)")
+    ap.add_argument("--repeats", type=int, default=None, help="default 3 (1 with --quick)")
+    ap.add_argument("--methods", default=None, help="comma-separated: lbs,dqs (default both; lbs with --quick)")
+    ap.add_argument("--quick", action="store_true", help="20k vertices, 24 frames, one repeat, LBS only")
+    ap.add_argument("--json", action="store_true", help="print the result as JSON")
+    args = ap.parse_args()
+    methods = tuple(args.methods.split(",")) if args.methods else None
+    result = run(args.device, args.quick, vertices=args.vertices, fps=args.fps, repeats=args.repeats, methods=methods)
+    if args.json:
+        print(json.dumps(result, indent=1))
+        return
+    for note in result["notes"]:
+        print(note)
+    print(f"\n{'side':<26} {'device':<22} {'vertices':>8} {'frames':>6} {'seconds':>8} {'fps':>7} {'ratio':>6}")
+    for r in result["rows"]:
+        ratio = "-" if r["ratio"] is None else f"{r['ratio']:.2f}"
+        print(f"{r['name']:<26} {r['device'][:22]:<22} {r['vertices']:>8} {r['frames']:>6} {r['seconds']:8.3f} {r['fps']:7.1f} {ratio:>6}")
+    for r in result["rows"]:
+        if r["name"].startswith("warpdeform overlap") and r["ratio"] is not None:
+            print(f"{r['name']}: {r['ratio']:.2f}x the frames/s of UsdSkel.BakeSkinning")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
