@@ -120,21 +120,31 @@ class _NullWriter:
     """Stands in for PointCacheWriter where usd-core is missing: takes each frame's host arrays
     and copies the points (what FromNumpy would read), so the frame loop is timed without USD."""
 
-    def __init__(self, n: int):
+    def __init__(self, n: int, *, digest: bool = False):
+        import hashlib
+
         self._sink = np.empty((n, 3), np.float32)
+        self._hash = hashlib.blake2b() if digest else None
         self.frame_count = 0
 
     def write(self, points: Any, *, normals: Any = None) -> float:
         if hasattr(points, "numpy"):
             points = points.numpy()
         np.copyto(self._sink, points)
+        if self._hash is not None:  # verification runs only: every frame's bytes, in order
+            self._hash.update(self._sink.tobytes())
         self.frame_count += 1
         return float(self.frame_count)
 
+    def hexdigest(self) -> str:
+        return self._hash.hexdigest()
 
-def _time_ours(rig: Any, clip: Any, out: str, *, device: str, method: str, fps: float, frames: int, overlap: bool, usd: bool) -> float:
+
+def _time_ours(rig: Any, clip: Any, out: str, *, device: str, method: str, fps: float, frames: int, overlap: bool, usd: bool,
+               digest: list | None = None) -> float:
     """Wall seconds of one bake: ``export_animation`` (sampling, skinning, writing, saving), or
-    without usd-core the same frame loop into a :class:`_NullWriter`."""
+    without usd-core the same frame loop into a :class:`_NullWriter` (which appends the digest
+    of every frame's bytes to ``digest`` when a list is given)."""
     import warp as wp
 
     from warpdeform import export as E
@@ -157,7 +167,7 @@ def _time_ours(rig: Any, clip: Any, out: str, *, device: str, method: str, fps: 
     transforms = rig.skinning_transforms(anim.sample_many(times))
     skinning = Skinning(rig.mesh.vertices, rig.joint_indices, rig.joint_weights, method=method,
                         joint_count=rig.skeleton.joint_count, device=dev)
-    sink = _NullWriter(rig.mesh.vertex_count)
+    sink = _NullWriter(rig.mesh.vertex_count, digest=digest is not None)
     if not overlap:
         E._bake_serial(skinning, transforms, sink, False)
     elif dev.is_cuda:
@@ -165,7 +175,10 @@ def _time_ours(rig: Any, clip: Any, out: str, *, device: str, method: str, fps: 
     else:
         E._bake_overlapped_threaded(skinning, transforms, sink, False)
     wp.synchronize_device(dev)
-    return time.perf_counter() - t0
+    seconds = time.perf_counter() - t0
+    if digest is not None:
+        digest.append(sink.hexdigest())
+    return seconds
 
 
 def _bake_usdskel(skel_path: str, out: str, codes: np.ndarray) -> float:
@@ -271,7 +284,7 @@ def run(device: str = "cpu", quick: bool = False, *, vertices: int = 100_000, fp
             for name, _ in sides:
                 fps_side = frames / med[name]
                 rows.append({
-                    "name": f"{name} {method}", "device": "cpu (UsdSkel)" if name == "usdskel-bake" else dev_label,
+                    "name": f"{name} {method}" + ("" if usd else " (null sink)"), "device": "cpu (UsdSkel)" if name == "usdskel-bake" else dev_label,
                     "vertices": rig.mesh.vertex_count, "frames": frames, "seconds": med[name], "fps": fps_side,
                     "baseline": "usdskel-bake", "ratio": None if base is None else fps_side / base,
                 })
@@ -284,6 +297,16 @@ def run(device: str = "cpu", quick: bool = False, *, vertices: int = 100_000, fp
                 notes.append(f"{method}: max |warpdeform - UsdSkel bake| on frames 0, {frames // 2}, {frames - 1} = {err:.3g} "
                              f"({err / scale:.2g} of the model size {scale:.3g}): {'same points' if ok else 'MISMATCH'}")
                 if not ok:
+                    raise AssertionError(notes[-1])
+            else:  # no file to compare: check serial and overlapped loops hand over the same bytes
+                digests: list = []
+                for overlap in (False, True):
+                    _time_ours(rig, clip, "", device=device, method=method, fps=fps, frames=frames, overlap=overlap, usd=False,
+                               digest=digests)
+                same = digests[0] == digests[1]
+                notes.append(f"{method}: serial and overlapped loops hand the writer {'the same' if same else 'DIFFERENT'} "
+                             f"bytes in every frame (blake2b over all {frames} frames)")
+                if not same:
                     raise AssertionError(notes[-1])
     return {"rows": rows, "notes": notes}
 

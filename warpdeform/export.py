@@ -11,6 +11,16 @@ Two outputs, one call (what ``warpdeform skin RIG --animation NAME --method dqs 
 
 Frames are the clip's frames at ``fps`` over its time range (``Animation.frame_times``); frame
 ``i`` is time code ``round(start * fps) + i`` in both outputs.
+
+Baking overlaps computing with writing (``overlap=``, on by default where it can pay): while frame
+``i`` is handed to USD, frame ``i + 1`` is skinned. On CUDA the launches and a device-to-host copy
+into one of two pinned host buffers are asynchronous, so the host writes the previous frame while
+the device works, waiting only on the copy of the frame it is about to write. On the CPU, Warp
+kernels run synchronously on the calling thread (releasing the GIL), so a writer thread takes the
+frames from two buffer slots, in order. At most two frames are in flight, nothing is allocated
+per frame, an exception on either side stops both and propagates, and the file is the serial
+loop's, bit for bit (``tests/test_export.py``). The USD side (``Vt`` conversion, ``Set``)
+holds the GIL, which caps the CPU overlap: measured in ``benchmarks/bench_export.py``.
 """
 
 from __future__ import annotations
