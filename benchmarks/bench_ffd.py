@@ -55,7 +55,8 @@ def make_problem(n: int, shape: tuple[int, int, int], basis: str, seed: int = 0)
 
 
 # label, lattice shape, basis, with normals, control points given as a device wp.array;
-# add a case here to benchmark it (run.py picks the list up)
+# add a case here to benchmark it (run.py picks the list up). Optional: "options" (keyword
+# arguments for the FFD constructor), "bytes" (bytes a point moves once, if the layout differs)
 CASES = [
     dict(label="bernstein 4x4x4", shape=(4, 4, 4), basis="bernstein", normals=False, device_cp=False),
     dict(label="bernstein 4x4x4 device cp", shape=(4, 4, 4), basis="bernstein", normals=False, device_cp=True),
@@ -98,6 +99,8 @@ def default_sizes(device, quick: bool) -> list[int]:
 def bytes_per_point(case: dict) -> int:
     """Bytes a point must move once: its (s, t, u, w) (16 B) and result (12 B); with normals its
     rest normal and result too (24 B more)."""
+    if case.get("bytes"):
+        return case["bytes"]
     return 28 + (24 if case["normals"] else 0)
 
 
@@ -134,7 +137,7 @@ def run(device=None, *, sizes=None, quick: bool = False, repeats: int | None = N
         label, shape, basis, with_normals, device_cp = (case[k] for k in ("label", "shape", "basis", "normals", "device_cp"))
         for n in sizes:
             lattice, local, points, cp, normals = make_problem(n, shape, basis)
-            ffd = wd.FFD(lattice, points, device=device)
+            ffd = wd.FFD(lattice, points, device=device, **(case.get("options") or {}))
             out = wp.empty(n, dtype=wp.vec3, device=device)
             out_n = wp.empty(n, dtype=wp.vec3, device=device) if with_normals else None
             normals_dev = wp.array(normals, dtype=wp.vec3, device=device) if with_normals else None

@@ -160,7 +160,9 @@ def graph_time(s, M_device, method, out, device, normals_out=None) -> float:
 
 
 # method, influences per vertex, with normals (baselines run for the cases without normals);
-# add a case here to benchmark it (run.py picks the list up)
+# add a case here to benchmark it (run.py picks the list up). Optional keys: "options" (keyword
+# arguments for the Skinning constructor, e.g. a storage option), "label" (the row's case name,
+# default "lbs k=4" etc.), "bytes" (bytes a vertex moves once, if the layout differs)
 CASES = [
     dict(method="lbs", k=4, normals=False),
     dict(method="lbs", k=8, normals=False),
@@ -171,6 +173,8 @@ CASES = [
 
 
 def case_label(case: dict) -> str:
+    if case.get("label"):
+        return case["label"]
     return f"{case['method']} k={case['k']}" + (" + normals" if case["normals"] else "")
 
 
@@ -181,7 +185,10 @@ def default_sizes(device, quick: bool) -> list[int]:
 
 
 def bytes_per_vertex(case: dict) -> int:
-    """Rest point 12 B, k indices and weights 8k B, skinned point 12 B (normals: 24 B more)."""
+    """Rest point 12 B, k indices and weights 8k B, skinned point 12 B (normals: 24 B more),
+    unless the case says otherwise (``"bytes"``)."""
+    if case.get("bytes"):
+        return case["bytes"]
     return 24 + 8 * case["k"] + (24 if case["normals"] else 0)
 
 
@@ -233,21 +240,25 @@ def run(device=None, *, sizes=None, quick: bool = False, cases=None, joints: int
                 bind = Gf.Matrix4f(1.0)
             L = T = None
             out = wp.empty(n, dtype=wp.vec3, device=device)
-            plain = None
+            made: dict = {}  # one Skinning per (normals, options), shared by LBS and DQS
             for case in (c for c in cases if c["k"] == k):
                 method, with_normals = case["method"], case["normals"]
                 label = case_label(case)
                 common = dict(device=device.alias, size=n, bytes_per_item=bytes_per_vertex(case))
+                options = dict(case.get("options") or {})
+                key = (with_normals, tuple(sorted(options.items())))
+                if key not in made:
+                    nrm = None
+                    if with_normals:
+                        nrm = np.random.default_rng(1).normal(size=(n, 3)).astype(np.float32)
+                        nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+                    made[key] = Skinning(points, indices, weights, normals=nrm, joint_count=joints, device=device, **options)
+                s = made[key]
                 if with_normals:
-                    nrm = np.random.default_rng(1).normal(size=(n, 3)).astype(np.float32)
-                    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
-                    s = Skinning(points, indices, weights, normals=nrm, joint_count=joints, device=device)
                     out_n = wp.empty(n, dtype=wp.vec3, device=device)
                     frame = lambda s=s, m=method, o=out_n: s.deform(M, method=m, out=out, normals_out=o)  # noqa: E731
                 else:
-                    if plain is None:
-                        plain = Skinning(points, indices, weights, joint_count=joints, device=device)
-                    s, out_n = plain, None
+                    out_n = None
                     frame = lambda s=s, m=method: s.deform(M, method=m, out=out)  # noqa: E731
                 frame()  # warm-up (compile)
                 t_warp = median_time(frame, reps, sync=sync)

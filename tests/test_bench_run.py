@@ -175,6 +175,13 @@ def test_export_hook(run, monkeypatch, common):
     doc = run.measure("cpu", True, ["export"])
     assert [r["bench"] for r in doc["rows"]] == ["export"] and not doc["partial"]
     assert "export: usd-core missing: baseline skipped" in doc["notes"]
+    # rows of the export benchmark's own shape: kept in doc["export"], shown as their own table
+    fake.run = lambda device, quick: {"rows": [{"name": "warpdeform overlap lbs", "frames": 103, "seconds": 0.5, "fps": 206.0,
+                                                "ratio": 1.25}], "notes": []}
+    doc = run.measure("cpu", True, ["export"])
+    assert doc["rows"] == []
+    md = run.render(doc, None)
+    assert "### Export" in md and "| warpdeform overlap lbs | 103 | 0.5 | 206 | 1.25 |" in md
     monkeypatch.setitem(sys.modules, "bench_export", types.ModuleType("bench_export"))  # no run()
     doc = run.measure("cpu", True, ["export"])
     assert doc["rows"] == [] and any("has no run(device, quick)" in n for n in doc["notes"])
