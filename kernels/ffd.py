@@ -565,6 +565,86 @@ FFD_TRICUBIC_PARAM = wp.overload(ffd_tricubic_kernel, {"offsets": mat64x3})
 
 
 @wp.kernel(enable_backward=False)
+def ffd_tricubic_power_kernel(
+    coords: wp.array(dtype=wp.vec4),
+    rest: wp.array(dtype=wp.vec3),
+    coeffs: Any,
+    origin: wp.vec3,
+    axes: wp.mat33,
+    axes_inv: wp.mat33,
+    falloff: float,
+    # outputs
+    points: wp.array(dtype=wp.vec3),
+):
+    """The 4x4x4 lattice as one tricubic polynomial in the centred power basis, evaluated
+    straight from the rest point: the fast path on GPUs, where the kernel is arithmetic-bound.
+
+    With ``(s, t, u) = M^-1 (x - X0)`` (float32) and ``s' = s - 1/2`` (likewise t', u'),
+
+        disp(s, t, u) = sum_abc C_abc s'^a t'^b u'^c,    C = (T (x) T (x) T) (P - P^rest)
+
+    where ``T`` maps the cubic Bernstein basis to powers of ``s - 1/2`` (the host or
+    :func:`ffd_power_coefficients_kernel` converts the 64 offsets once per frame). Horner's
+    rule needs 78 vec3 multiply-adds a point against the Bernstein form's 84 plus its basis
+    functions (about 1.4x fewer instructions); centring keeps the float32 error at the
+    Bernstein form's (the plain power basis loses two digits to cancellation). A point inside
+    the box reads only its 12-byte rest position and writes ``x + disp``; only points outside
+    (in float32) read their precomputed ``(s, t, u, w)`` and take the keep / extrapolate /
+    falloff rules of :func:`ffd_tricubic_kernel`.
+    """
+    i = wp.tid()
+    x = rest[i]
+    c = axes_inv * (x - origin)
+    inside = c[0] >= 0.0 and c[0] <= 1.0 and c[1] >= 0.0 and c[1] <= 1.0 and c[2] >= 0.0 and c[2] <= 1.0
+    w = float(1.0)
+    if not inside:
+        q = coords[i]
+        w = q[3]
+        if w == 0.0:
+            points[i] = x
+            return
+        c = wp.vec3(q[0], q[1], q[2])
+    # Horner in u, then t, then s; every coefficient index is a compile-time constant (the
+    # by-value form then reads them as constant-bank operands, see ffd_tricubic_kernel)
+    s = c[0] - 0.5
+    t = c[1] - 0.5
+    u = c[2] - 0.5
+    disp = wp.vec3(0.0, 0.0, 0.0)
+    for a0 in range(4):
+        Y = wp.vec3(0.0, 0.0, 0.0)
+        for b0 in range(4):
+            base = (3 - a0) * 16 + (3 - b0) * 4
+            Z = ((coeffs[base + 3] * u + coeffs[base + 2]) * u + coeffs[base + 1]) * u + coeffs[base]
+            Y = Y * t + Z
+        disp = disp * s + Y
+    if w == 1.0:
+        points[i] = x + disp
+    else:
+        points[i] = band_point(x, origin + axes * c, disp, falloff)
+
+
+@wp.kernel(enable_backward=False)
+def ffd_power_coefficients_kernel(
+    control_points: wp.array(dtype=wp.vec3),
+    rest_control_points: wp.array(dtype=wp.vec3),
+    basis: wp.array2d(dtype=wp.float32),
+    # outputs
+    coeffs: wp.array(dtype=wp.vec3),
+):
+    """coeffs[m] = sum_l basis[m, l] (P_l - P^rest_l): the centred power-basis coefficients of a
+    4x4x4 lattice whose control points live on the device (64 threads)."""
+    m = wp.tid()
+    acc = wp.vec3(0.0, 0.0, 0.0)
+    for l in range(basis.shape[1]):
+        acc += basis[m, l] * (control_points[l] - rest_control_points[l])
+    coeffs[m] = acc
+
+
+FFD_POWER_ARRAY = wp.overload(ffd_tricubic_power_kernel, {"coeffs": wp.array(dtype=wp.vec3)})
+FFD_POWER_PARAM = wp.overload(ffd_tricubic_power_kernel, {"coeffs": mat64x3})
+
+
+@wp.kernel(enable_backward=False)
 def ffd_deform_normals_kernel(
     coords: wp.array(dtype=wp.vec4),
     rest: wp.array(dtype=wp.vec3),

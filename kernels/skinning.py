@@ -6,14 +6,13 @@ Per frame the joint skinning matrices ``M_j`` (``(J,)`` ``wp.mat44``, column-vec
 * for LBS, into three ``vec4`` rows per joint (``(J, 3)`` ``vec4``): blending a 3x4 from
   ``vec4`` rows is what the vertex kernel reads fastest (16-byte loads, no unused fourth row);
 * for DQS, into a unit dual quaternion per joint (``(J, 2)`` ``vec4``: real, dual, each
-  ``(x, y, z, w)``) plus the joint's symmetric scale/shear factor as three ``vec4`` rows and a
-  flag telling whether that factor differs from the identity.
+  ``(x, y, z, w)``) plus the joint's symmetric scale/shear factor as three ``vec4`` rows, and
+  one flag for the frame telling whether any joint's factor differs from the identity.
 
 The vertex kernels then read the rest point, ``k`` joint indices and ``k`` weights, blend, and write
-the skinned point (and normal). Influences come in one of two layouts (see ``LAYOUTS``): scalar
-``(n, k)`` int32 / float32 arrays, or, when ``k`` is a multiple of 4, packed ``(n, k/4)`` arrays of
-``vec4i`` / ``vec4`` that load four influences at a time (same bytes, a quarter of the loads). Dual quaternions are stored as two ``vec4`` in Warp's quaternion
-order ``(x, y, z, w)``.
+the skinned point (and normal). Influences come in one of four layouts (see ``LAYOUTS`` and the
+accessors below), read four at a time; the choice is measured in ``benchmarks/bench_techniques.py``.
+Dual quaternions are stored as two ``vec4`` in Warp's quaternion order ``(x, y, z, w)``.
 """
 
 from typing import Any
@@ -84,7 +83,7 @@ def dual_quaternion_kernel(
     # outputs
     dq: wp.array2d(dtype=wp.vec4),
     scale_rows: wp.array2d(dtype=wp.vec4),
-    nonrigid: wp.array(dtype=wp.int32),
+    frame_scaled: wp.array(dtype=wp.int32),
 ):
     """Split each skinning matrix as ``M = [R t; 0 1] [S 0; 0 1]`` and encode ``(R, t)`` as a dual
     quaternion.
@@ -96,8 +95,10 @@ def dual_quaternion_kernel(
 
         real = q(R) with real.w >= 0,    dual = 0.5 (t, 0) * real      (Hamilton product)
 
-    and ``nonrigid[j] = 1`` when ``max |S - I| > scale_tolerance``. A zero 3x3 part (scale 0,
-    used to hide parts of a mesh) takes ``R = I``, ``S = 0``.
+    A joint with ``max |S - I| <= scale_tolerance`` counts as rigid and stores ``S = I`` exactly;
+    any other sets ``frame_scaled[0] = 1`` (the caller zeroes it before the launch), which turns
+    on the scale/shear phase of the vertex kernel for the frame. A zero 3x3 part (scale 0, used to
+    hide parts of a mesh) takes ``R = I``, ``S = 0``.
     """
     j = wp.tid()
     m = transforms[j]
@@ -124,60 +125,101 @@ def dual_quaternion_kernel(
     dq[j, 1] = wp.vec4(float(d[0]), float(d[1]), float(d[2]), float(d[3]))
     dev = float(0.0)
     for r in range(3):
-        scale_rows[j, r] = wp.vec4(float(S[r, 0]), float(S[r, 1]), float(S[r, 2]), 0.0)
         for c in range(3):
             e = float(S[r, c])
             if r == c:
                 e = e - 1.0
             dev = wp.max(dev, wp.abs(e))
-    flag = int(0)
-    if dev > scale_tolerance:
-        flag = 1
-    nonrigid[j] = flag
+    rigid = dev <= scale_tolerance
+    for r in range(3):
+        if rigid:
+            scale_rows[j, r] = wp.vec4(wp.where(r == 0, 1.0, 0.0), wp.where(r == 1, 1.0, 0.0), wp.where(r == 2, 1.0, 0.0), 0.0)
+        else:
+            scale_rows[j, r] = wp.vec4(float(S[r, 0]), float(S[r, 1]), float(S[r, 2]), 0.0)
+    if not rigid:
+        frame_scaled[0] = 1  # every writer stores the same value: no atomic needed
 
 
 # ----------------------------------------------------------------------------------------------
-# per-vertex influence loops, one overload per influence layout:
-#   scalar: joint_indices (n, k) int32,     joint_weights (n, k) float32
-#   packed: joint_indices (n, k/4) vec4i,   joint_weights (n, k/4) vec4   (k a multiple of 4)
-# The packed layout reads four influences with one 16-byte load (Warp unrolls the inner loop).
+# per-vertex influences, read in groups of four. One overload of the two accessors per layout:
+#   scalar:     joint_indices (n, k) int32,    joint_weights (n, k) float32  (any k; padded groups)
+#   packed:     joint_indices (n, k/4) vec4i,  joint_weights (n, k/4) vec4   (k a multiple of 4)
+#   vec4:       joint_indices (n,) vec4ui,     joint_weights (n,) vec4       (k = 4: two 16-byte loads)
+#   compressed: joint_indices (n,) uint32,     joint_weights (n,) vec2ui     (k = 4, J <= 256: the
+#               four indices as the bytes of one word, the four weights as 16-bit fixed point
+#               w = q / 65535, two per word; 12 bytes per vertex instead of 32)
+# Every kernel below is written once against these accessors; Warp specializes it per layout (the
+# single-group layouts have a constant group count, so the loops unroll away). Warp resolves an
+# overload by dtype, not by dimension, which is why every layout has its own index dtype.
+# Influences are stored by decreasing weight (the caller sorts them), so slot 0 is the pivot
+# of DQS: the joint of largest weight.
+
+WEIGHT_SCALE = wp.constant(1.0 / 65535.0)
 
 
 @wp.func
-def blend_rows(
-    i: int,
-    joint_indices: wp.array2d(dtype=wp.int32),
-    joint_weights: wp.array2d(dtype=wp.float32),
-    rows: wp.array2d(dtype=wp.vec4),
-):
+def influence_groups(joint_indices: wp.array2d(dtype=wp.int32)) -> int:
+    return (joint_indices.shape[1] + 3) // 4
+
+
+@wp.func
+def influence_groups(joint_indices: wp.array2d(dtype=wp.vec4i)) -> int:
+    return joint_indices.shape[1]
+
+
+@wp.func
+def influence_groups(joint_indices: wp.array(dtype=wp.vec4ui)) -> int:
+    return 1
+
+
+@wp.func
+def influence_groups(joint_indices: wp.array(dtype=wp.uint32)) -> int:
+    return 1
+
+
+@wp.func
+def influence_group(i: int, g: int, joint_indices: wp.array2d(dtype=wp.int32), joint_weights: wp.array2d(dtype=wp.float32)):
+    """Slots ``4g .. 4g + 3`` of vertex ``i``; slots past ``k`` read as joint 0 with weight 0."""
+    jj = wp.vec4i()
+    ww = wp.vec4()
+    for c in range(4):
+        s = 4 * g + c
+        if s < joint_indices.shape[1]:
+            jj[c] = joint_indices[i, s]
+            ww[c] = joint_weights[i, s]
+    return jj, ww
+
+
+@wp.func
+def influence_group(i: int, g: int, joint_indices: wp.array2d(dtype=wp.vec4i), joint_weights: wp.array2d(dtype=wp.vec4)):
+    return joint_indices[i, g], joint_weights[i, g]
+
+
+@wp.func
+def influence_group(i: int, g: int, joint_indices: wp.array(dtype=wp.vec4ui), joint_weights: wp.array(dtype=wp.vec4)):
+    x = joint_indices[i]
+    return wp.vec4i(int(x[0]), int(x[1]), int(x[2]), int(x[3])), joint_weights[i]
+
+
+@wp.func
+def influence_group(i: int, g: int, joint_indices: wp.array(dtype=wp.uint32), joint_weights: wp.array(dtype=wp.vec2ui)):
+    x = joint_indices[i]
+    q = joint_weights[i]
+    m8 = wp.uint32(255)
+    m16 = wp.uint32(65535)
+    jj = wp.vec4i(int(x & m8), int((x >> wp.uint32(8)) & m8), int((x >> wp.uint32(16)) & m8), int(x >> wp.uint32(24)))
+    ww = wp.vec4(float(q[0] & m16), float(q[0] >> wp.uint32(16)), float(q[1] & m16), float(q[1] >> wp.uint32(16)))
+    return jj, ww * WEIGHT_SCALE
+
+
+@wp.func
+def blend_rows(i: int, joint_indices: Any, joint_weights: Any, rows: wp.array2d(dtype=wp.vec4)):
     """Rows of the blended 3x4 ``sum_j w_ij M_j`` (weight-0 slots skipped)."""
     r0 = wp.vec4()
     r1 = wp.vec4()
     r2 = wp.vec4()
-    for s in range(joint_indices.shape[1]):
-        w = joint_weights[i, s]
-        if w != 0.0:
-            j = joint_indices[i, s]
-            r0 += w * rows[j, 0]
-            r1 += w * rows[j, 1]
-            r2 += w * rows[j, 2]
-    return r0, r1, r2
-
-
-@wp.func
-def blend_rows(
-    i: int,
-    joint_indices: wp.array2d(dtype=wp.vec4i),
-    joint_weights: wp.array2d(dtype=wp.vec4),
-    rows: wp.array2d(dtype=wp.vec4),
-):
-    """Rows of the blended 3x4 ``sum_j w_ij M_j`` (packed layout)."""
-    r0 = wp.vec4()
-    r1 = wp.vec4()
-    r2 = wp.vec4()
-    for g in range(joint_indices.shape[1]):
-        jj = joint_indices[i, g]
-        ww = joint_weights[i, g]
+    for g in range(influence_groups(joint_indices)):
+        jj, ww = influence_group(i, g, joint_indices, joint_weights)
         for c in range(4):
             w = ww[c]
             if w != 0.0:
@@ -189,129 +231,44 @@ def blend_rows(
 
 
 @wp.func
-def pivot_joint(i: int, joint_indices: wp.array2d(dtype=wp.int32), joint_weights: wp.array2d(dtype=wp.float32)) -> int:
-    """The joint of largest weight (the first on ties, as UsdSkel does)."""
-    best = float(-1.0)
-    pivot = int(0)
-    for s in range(joint_indices.shape[1]):
-        w = joint_weights[i, s]
-        if w > best:
-            best = w
-            pivot = joint_indices[i, s]
-    return pivot
-
-
-@wp.func
-def pivot_joint(i: int, joint_indices: wp.array2d(dtype=wp.vec4i), joint_weights: wp.array2d(dtype=wp.vec4)) -> int:
-    """The joint of largest weight (packed layout)."""
-    best = float(-1.0)
-    pivot = int(0)
-    for g in range(joint_indices.shape[1]):
-        jj = joint_indices[i, g]
-        ww = joint_weights[i, g]
-        for c in range(4):
-            if ww[c] > best:
-                best = ww[c]
-                pivot = jj[c]
-    return pivot
-
-
-@wp.func
-def blend_dual_quaternions(
-    i: int,
-    joint_indices: wp.array2d(dtype=wp.int32),
-    joint_weights: wp.array2d(dtype=wp.float32),
-    dq: wp.array2d(dtype=wp.vec4),
-    nonrigid: wp.array(dtype=wp.int32),
-    q0: wp.vec4,
-):
-    """``sum_j s_j w_ij q_j`` with ``s_j = sign(<real_j, q0>)``; also 1 when a joint scales."""
-    br = wp.vec4()
-    bd = wp.vec4()
-    scaled = int(0)
-    for s in range(joint_indices.shape[1]):
-        w = joint_weights[i, s]
-        if w != 0.0:
-            j = joint_indices[i, s]
-            qr = dq[j, 0]
-            if wp.dot(qr, q0) < 0.0:
-                w = -w
-            br += w * qr
-            bd += w * dq[j, 1]
-            scaled = wp.max(scaled, nonrigid[j])
-    return br, bd, scaled
-
-
-@wp.func
-def blend_dual_quaternions(
-    i: int,
-    joint_indices: wp.array2d(dtype=wp.vec4i),
-    joint_weights: wp.array2d(dtype=wp.vec4),
-    dq: wp.array2d(dtype=wp.vec4),
-    nonrigid: wp.array(dtype=wp.int32),
-    q0: wp.vec4,
-):
-    """``sum_j s_j w_ij q_j`` (packed layout)."""
-    br = wp.vec4()
-    bd = wp.vec4()
-    scaled = int(0)
-    for g in range(joint_indices.shape[1]):
-        jj = joint_indices[i, g]
-        ww = joint_weights[i, g]
-        for c in range(4):
-            w = ww[c]
-            if w != 0.0:
-                j = jj[c]
-                qr = dq[j, 0]
-                if wp.dot(qr, q0) < 0.0:
-                    w = -w
-                br += w * qr
-                bd += w * dq[j, 1]
-                scaled = wp.max(scaled, nonrigid[j])
-    return br, bd, scaled
-
-
-@wp.func
-def blend_scale(
-    i: int,
-    joint_indices: wp.array2d(dtype=wp.int32),
-    joint_weights: wp.array2d(dtype=wp.float32),
-    scale_rows: wp.array2d(dtype=wp.vec4),
-) -> wp.mat33:
+def blend_scale(i: int, joint_indices: Any, joint_weights: Any, scale_rows: wp.array2d(dtype=wp.vec4)) -> wp.mat33:
     """Linear blend ``sum_j w_ij S_j`` of the joints' scale/shear factors (phase one of DQS)."""
     s0, s1, s2 = blend_rows(i, joint_indices, joint_weights, scale_rows)
     return wp.mat33(s0[0], s0[1], s0[2], s1[0], s1[1], s1[2], s2[0], s2[1], s2[2])
 
 
 @wp.func
-def blend_scale(
-    i: int,
-    joint_indices: wp.array2d(dtype=wp.vec4i),
-    joint_weights: wp.array2d(dtype=wp.vec4),
-    scale_rows: wp.array2d(dtype=wp.vec4),
-) -> wp.mat33:
-    """Linear blend ``sum_j w_ij S_j`` (packed layout)."""
-    s0, s1, s2 = blend_rows(i, joint_indices, joint_weights, scale_rows)
-    return wp.mat33(s0[0], s0[1], s0[2], s1[0], s1[1], s1[2], s2[0], s2[1], s2[2])
+def dqs_frame(i: int, joint_indices: Any, joint_weights: Any, dq: wp.array2d(dtype=wp.vec4)):
+    """The normalized blended dual quaternion ``c_i = b_i / |real(b_i)|`` of vertex ``i``,
+    ``b_i = sum_j s_ij w_ij q_j``, ``s_ij = sign(<real_j, real_pivot>)``.
 
-
-@wp.func
-def dqs_frame(i: int, joint_indices: Any, joint_weights: Any, dq: wp.array2d(dtype=wp.vec4), nonrigid: wp.array(dtype=wp.int32)):
-    """The normalized blended dual quaternion of vertex ``i`` and its scale flag.
-
-    The pivot is the influence of largest weight; every other joint's dual quaternion is negated
-    when its real part has a negative dot product with the pivot's (antipodality), so all lie on
-    the pivot's hemisphere. The blended real part then has length >= the largest weight > 0:
-    the normalization never divides by zero.
+    The pivot is slot 0, the influence of largest weight (influences are stored sorted); every
+    other joint's dual quaternion is negated when its real part has a negative dot product with
+    the pivot's (antipodality), so all lie on the pivot's hemisphere. The blended real part then
+    has length >= the largest weight > 0: the normalization never divides by zero.
     """
-    q0 = dq[pivot_joint(i, joint_indices, joint_weights), 0]
-    br, bd, scaled = blend_dual_quaternions(i, joint_indices, joint_weights, dq, nonrigid, q0)
+    jj, ww = influence_group(i, 0, joint_indices, joint_weights)
+    q0 = dq[jj[0], 0]
+    br = ww[0] * q0
+    bd = ww[0] * dq[jj[0], 1]
+    for g in range(influence_groups(joint_indices)):
+        if g > 0:
+            jj, ww = influence_group(i, g, joint_indices, joint_weights)
+        for c in range(4):
+            w = ww[c]
+            if (g > 0 or c > 0) and w != 0.0:
+                j = jj[c]
+                qr = dq[j, 0]
+                if wp.dot(qr, q0) < 0.0:
+                    w = -w
+                br += w * qr
+                bd += w * dq[j, 1]
     inv = 1.0 / wp.length(br)
-    return br * inv, bd * inv, scaled
+    return br * inv, bd * inv
 
 
 # ----------------------------------------------------------------------------------------------
-# per-vertex skinning (n threads); each kernel is instantiated for both influence layouts
+# per-vertex skinning (n threads); each kernel is instantiated for every influence layout
 
 
 @wp.kernel(enable_backward=False)
@@ -360,16 +317,17 @@ def dqs_kernel(
     joint_weights: Any,
     dq: wp.array2d(dtype=wp.vec4),
     scale_rows: wp.array2d(dtype=wp.vec4),
-    nonrigid: wp.array(dtype=wp.int32),
+    frame_scaled: wp.array(dtype=wp.int32),
     # outputs
     points: wp.array(dtype=wp.vec3),
 ):
-    """p'_i = DQB_i( (sum_j w_ij S_j) p_i ): scale/shear blended linearly first (only where an
-    influencing joint has one), then the normalized blended dual quaternion applied."""
+    """p'_i = DQB_i( (sum_j w_ij S_j) p_i ): scale/shear blended linearly first (only in frames
+    where some joint has one: ``frame_scaled[0] != 0``), then the normalized blended dual
+    quaternion applied."""
     i = wp.tid()
-    real, dual, scaled = dqs_frame(i, joint_indices, joint_weights, dq, nonrigid)
+    real, dual = dqs_frame(i, joint_indices, joint_weights, dq)
     p = rest[i]
-    if scaled != 0:
+    if frame_scaled[0] != 0:
         p = blend_scale(i, joint_indices, joint_weights, scale_rows) * p
     points[i] = quat_rotate_vec4(real, p) + dq_translation(real, dual)
 
@@ -382,18 +340,18 @@ def dqs_normals_kernel(
     joint_weights: Any,
     dq: wp.array2d(dtype=wp.vec4),
     scale_rows: wp.array2d(dtype=wp.vec4),
-    nonrigid: wp.array(dtype=wp.int32),
+    frame_scaled: wp.array(dtype=wp.int32),
     # outputs
     points: wp.array(dtype=wp.vec3),
     normals: wp.array(dtype=wp.vec3),
 ):
-    """DQS of points; normals by the cofactor of the blended scale/shear (when present), then
-    the blended rotation, renormalized."""
+    """DQS of points; normals by the cofactor of the blended scale/shear (in frames with one),
+    then the blended rotation, renormalized."""
     i = wp.tid()
-    real, dual, scaled = dqs_frame(i, joint_indices, joint_weights, dq, nonrigid)
+    real, dual = dqs_frame(i, joint_indices, joint_weights, dq)
     p = rest[i]
     n = rest_normals[i]
-    if scaled != 0:
+    if frame_scaled[0] != 0:
         Sb = blend_scale(i, joint_indices, joint_weights, scale_rows)
         p = Sb * p
         n = cofactor3(Sb[0], Sb[1], Sb[2]) * n
@@ -404,6 +362,8 @@ def dqs_normals_kernel(
 LAYOUTS = {
     "scalar": {"joint_indices": wp.array2d(dtype=wp.int32), "joint_weights": wp.array2d(dtype=wp.float32)},
     "packed": {"joint_indices": wp.array2d(dtype=wp.vec4i), "joint_weights": wp.array2d(dtype=wp.vec4)},
+    "vec4": {"joint_indices": wp.array(dtype=wp.vec4ui), "joint_weights": wp.array(dtype=wp.vec4)},
+    "compressed": {"joint_indices": wp.array(dtype=wp.uint32), "joint_weights": wp.array(dtype=wp.vec2ui)},
 }
 # concrete instances, resolved once by the caller: VERTEX_KERNELS[(method, with_normals, layout)]
 VERTEX_KERNELS = {}

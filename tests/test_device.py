@@ -62,3 +62,73 @@ def test_output_array_checks():
         output_array(wp.zeros(5, dtype=wp.vec4, device="cpu"), 5, wp.vec3, "cpu")
     with pytest.raises(TypeError, match="out must be a wp.array"):
         output_array(np.zeros((5, 3)), 5, wp.vec3, "cpu")
+
+
+# ------------------------------------------------------------------------- CPU thread split
+@pytest.fixture
+def small_chunks(monkeypatch):
+    """Split CPU launches into 3 chunks from 24 elements up (instead of from 2 x 16384)."""
+    import warpdeform.device as D
+
+    monkeypatch.setattr(D, "MIN_CHUNK", 8)
+    D.set_cpu_threads(3)
+    yield D
+    D.set_cpu_threads(None)
+
+
+def _deformers(D):
+    """A DQS skin with normals and scale (k = 4 and k = 3 layouts) and a falloff FFD, their outputs."""
+    import warpdeform as wd
+
+    rng = np.random.default_rng(12)
+    n = 1001
+    pts = rng.normal(size=(n, 3))
+    nrm = rng.normal(size=(n, 3))
+    M = np.tile(np.eye(4), (6, 1, 1))
+    M[:, :3, :3] += rng.normal(scale=0.2, size=(6, 3, 3))
+    M[:, :3, 3] = rng.normal(size=(6, 3))
+    out = []
+    for k in (4, 3):
+        idx = rng.integers(0, 6, size=(n, k))
+        w = rng.random((n, k)) + 0.1
+        w /= w.sum(axis=1, keepdims=True)
+        s = wd.Skinning(pts, idx, w, method="dqs", normals=nrm, device="cpu")
+        out += list(s.deform(M)) + [s.deform(M, method="lbs")[0]]
+        vertex = s._launches("dqs", s._staging, s._points, s._normals)[-1]
+        out.append(vertex.__self__.threads)
+    lat = wd.Lattice.around(pts, (4, 4, 4))
+    f = wd.FFD(lat, pts, outside="falloff", falloff=0.5, device="cpu")
+    cp = lat.rest_control_points + rng.normal(scale=0.1, size=lat.rest_control_points.shape)
+    out += [f.deform(cp), f.deform(cp * 1.1), f.deform(cp, normals=nrm)[1]]
+    return out
+
+
+def test_cpu_launches_split_over_threads_give_identical_results(small_chunks):
+    """Skinning and FFD launches split into thread chunks (views of the per-point arrays) write
+    exactly what one launch writes, frame after frame (the by-value offsets are replaced in
+    every chunk)."""
+    split = _deformers(small_chunks)
+    small_chunks.set_cpu_threads(1)
+    whole = _deformers(small_chunks)
+    assert split[3] == split[7] == 3 and whole[3] == whole[7] == 1  # the split really happened
+    for i, (a, b) in enumerate(zip(split, whole)):
+        if i not in (3, 7):
+            assert np.array_equal(a, b), f"output {i} differs"
+
+
+def test_cpu_thread_settings(monkeypatch):
+    import warpdeform.device as D
+
+    monkeypatch.setenv("WARPDEFORM_CPU_THREADS", "3")
+    assert D.cpu_threads() == 3
+    D.set_cpu_threads(2)
+    assert D.cpu_threads() == 2
+    D.set_cpu_threads(None)
+    monkeypatch.setenv("WARPDEFORM_CPU_THREADS", "many")
+    with pytest.raises(ValueError, match="WARPDEFORM_CPU_THREADS must be a positive integer, got 'many'"):
+        D.cpu_threads()
+    monkeypatch.setenv("WARPDEFORM_CPU_THREADS", "0")
+    with pytest.raises(ValueError, match="WARPDEFORM_CPU_THREADS must be a positive integer"):
+        D.cpu_threads()
+    with pytest.raises(ValueError, match="count"):
+        D.set_cpu_threads(0)

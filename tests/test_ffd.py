@@ -102,21 +102,47 @@ def test_deform_matches_oracle(device, shape, basis):
     assert_close(FFD(lat, pts, device=device).deform(cp), got, 1e-6, "points-only kernel")
 
 
-@pytest.mark.parametrize("path", ["tricubic", "tricubic-array", "small", "general"])
-def test_kernel_paths_agree_on_a_tricubic_lattice(device, path):
-    """The 4x4x4 fast paths (control points as a kernel parameter from numpy, or as a device
-    array), the <=4-functions-per-axis kernel and the any-degree Bernstein kernel each match the
-    oracle on the same tricubic lattice, inside and in the falloff band."""
+TRICUBIC_PATHS = ["tricubic", "tricubic-array", "power", "power-array", "small", "general"]
+
+
+@pytest.mark.parametrize("outside", ["falloff", "keep", "extrapolate"])
+@pytest.mark.parametrize("path", TRICUBIC_PATHS)
+def test_kernel_paths_agree_on_a_tricubic_lattice(device, path, outside):
+    """The 4x4x4 fast paths (Bernstein form from the precomputed coordinates, or the centred power
+    form from the rest points, the default on GPUs; control points as a kernel parameter from
+    numpy, or as a device array), the <=4-functions-per-axis kernel and the any-degree Bernstein
+    kernel each match the oracle on the same tricubic lattice, inside and outside the box."""
     rng = np.random.default_rng(31)
     lat = random_lattice(rng)
     cp = displaced(rng, lat)
     pts = ref.to_world(rng.uniform(-0.4, 1.4, size=(300, 3)), lat.origin, lat.axes)
-    f = FFD(lat, pts, outside="falloff", falloff=0.6, device=device)
-    assert f._path == "tricubic"
-    f._path = path.split("-")[0]
+    falloff = 0.6 if outside == "falloff" else 0.0
+    f = FFD(lat, pts, outside=outside, falloff=falloff, device=device)
+    assert f._path == "tricubic" and f._power == (f.device.is_cuda)
+    name = path.split("-")[0]
+    f._power = name == "power"
+    f._path = "tricubic" if name == "power" else name
     arg = wp.array(cp.reshape(-1, 3), dtype=wp.vec3, device=device) if path.endswith("array") else cp
-    want = ref.deform(pts, lat.origin, lat.axes, cp, "bernstein", "falloff", 0.6)
+    want = ref.deform(pts, lat.origin, lat.axes, cp, "bernstein", outside, falloff)
     assert_close(f.deform(arg), want, point_tol(cp), f"{path} kernel")
+    if name == "power":  # the rest lattice is the identity map, exactly for points inside
+        inside = f.inside
+        assert np.array_equal(f.deform(lat.rest_control_points)[inside], pts.astype(np.float32)[inside])
+
+
+def test_power_basis_reproduces_the_bernstein_polynomial():
+    """The centred power-form coefficients give the same trivariate polynomial as the Bernstein
+    control values (float64, random offsets, random points in and outside the unit cube)."""
+    from warpdeform.ffd import _power_basis
+
+    rng = np.random.default_rng(8)
+    offsets = rng.normal(size=(64, 3))
+    coeffs = _power_basis() @ offsets
+    c = rng.uniform(-0.5, 1.5, size=(50, 3))
+    want = ref.evaluate(c, offsets.reshape(4, 4, 4, 3), "bernstein")[0]
+    p = c - 0.5
+    got = np.einsum("na,nb,nc,abcd->nd", *(np.vander(p[:, a], 4, increasing=True) for a in range(3)), coeffs.reshape(4, 4, 4, 3))
+    np.testing.assert_allclose(got, want, atol=1e-12)
 
 
 def test_high_degree_bernstein_matches_oracle(device):

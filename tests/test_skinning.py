@@ -554,3 +554,75 @@ def test_bad_frames():
 def test_public_names():
     assert wd.Skinning is Skinning and wd.skin is skin
     assert wd.normalize_weights is normalize_weights and wd.limit_influences is limit_influences
+
+
+# ------------------------------------------------------------------------------ compressed influences
+def test_quantize_weights_rows_sum_exactly_and_stay_close():
+    from warpdeform.skinning import quantize_weights
+
+    rng = np.random.default_rng(40)
+    w = rng.random((2000, 4)) ** 3
+    w[rng.random(w.shape) < 0.3] = 0.0
+    w[:, 0] += 1e-3
+    w /= w.sum(axis=1, keepdims=True)
+    q = quantize_weights(w)
+    assert q.dtype == np.uint32 and q.max() <= 65535
+    assert (q.sum(axis=1) == 65535).all()
+    assert np.abs(q / 65535.0 - w).max() < 1.0 / 65535.0
+    assert (q[w == 0.0] == 0).all()  # an unused slot stays unused
+    with pytest.raises(ValueError, match="convex"):
+        quantize_weights(np.array([[0.7, 0.7]]))
+
+
+@pytest.mark.parametrize("method", ["lbs", "dqs"])
+@pytest.mark.parametrize("k", [4, 2])
+def test_compressed_influences_match_the_oracle_on_the_stored_weights(device, method, k):
+    """compress=True gives the oracle's result for the dequantized weights (the kernels add only
+    float32 rounding) and stays within the quantization's effect of the given weights; the
+    normals come along; a rigid motion of all joints is still reproduced."""
+    rng = np.random.default_rng(41)
+    pts, nrm, idx, w = _skin_data(rng, 400, k, 40)
+    M = _affine(rng, 40)
+    s = Skinning(pts, idx, w, method=method, normals=nrm, compress=True, device=device)
+    assert s.compressed and s._layout == "compressed" and 0.0 < s.weight_error < 1.0 / 65535.0
+    got, got_n = s.deform(M)
+    oracle = lbs_reference if method == "lbs" else dqs_reference
+    order = np.argsort(-w, axis=1, kind="stable")
+    wq = np.take_along_axis(w, order, 1)
+    from warpdeform.skinning import quantize_weights
+
+    wq = quantize_weights(wq) / 65535.0
+    want, want_n = oracle(pts, np.take_along_axis(idx, order, 1), wq, M, nrm)
+    _assert_close(f"{method} compressed points", got, want, 2e-5 * (1 + np.abs(want).max()))
+    _assert_close(f"{method} compressed normals", got_n, want_n, 1e-4)
+    exact = oracle(pts, idx, w, M)
+    _assert_close(f"{method} vs unquantized", got, exact, 1e-3 * (1 + np.abs(exact).max()))
+    R = np.tile(rigid_transform(np.array([0.3, -1.1, 0.4]), np.array([1.0, 2.0, -3.0])), (40, 1, 1))
+    _assert_close(f"{method} compressed rigid", s.deform(R)[0], pts @ R[0, :3, :3].T + R[0, :3, 3], 1e-5 * (1 + np.abs(pts).max()))
+
+
+def test_compress_refuses_what_it_cannot_store():
+    rng = np.random.default_rng(42)
+    pts, _, idx, w = _skin_data(rng, 50, 5, 300)
+    with pytest.raises(ValueError, match=r"compress=True stores at most 4 influences per vertex, got k=5"):
+        Skinning(pts, idx, w, compress=True, device="cpu")
+    idx4, w4 = limit_influences(idx, w, 4)
+    idx4[0, 0] = 299
+    with pytest.raises(ValueError, match=r"at most 256 joints.*contains 299"):
+        Skinning(pts, idx4, w4, compress=True, device="cpu")
+
+
+def test_influences_are_sorted_so_the_pivot_is_the_largest_weight(device):
+    """Slot order does not change the result: the same skin with its slots permuted (the largest
+    weight anywhere, ties included) skins identically up to float32 rounding, for DQS too, where
+    the pivot decides the hemisphere of every other joint."""
+    rng = np.random.default_rng(43)
+    pts, _, idx, w = _skin_data(rng, 300, 4, 12)
+    w[:5] = [0.4, 0.4, 0.2, 0.0]  # ties: the first stays the pivot
+    M = _rigid(rng, 12)
+    perm = rng.permuted(np.tile(np.arange(4), (300, 1)), axis=1)
+    perm[:5] = np.arange(4)
+    a = Skinning(pts, idx, w, method="dqs", device=device).deform(M)
+    b = Skinning(pts, np.take_along_axis(idx, perm, 1), np.take_along_axis(w, perm, 1), method="dqs", device=device).deform(M)
+    _assert_close("permuted slots", a, b, 1e-5 * (1 + np.abs(a).max()))
+    _assert_close("dqs vs oracle", a, dqs_reference(pts, idx, w, M), 2e-5 * (1 + np.abs(a).max()))

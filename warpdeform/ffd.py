@@ -20,6 +20,8 @@ the model, solve for the control points).
 
 from __future__ import annotations
 
+import functools
+
 import math
 from typing import Any, Sequence
 
@@ -48,6 +50,22 @@ _FIT_RCOND = 1e-6
 
 
 # --------------------------------------------------------------------------- 1-D bases (numpy)
+@functools.lru_cache(maxsize=1)
+def _power_basis() -> np.ndarray:
+    """``(64, 64)`` float64 map from a 4x4x4 lattice's flat control values (index
+    ``(i * 4 + j) * 4 + k``) to the coefficients ``C_abc`` (index ``(a * 4 + b) * 4 + c``) of
+    ``s'^a t'^b u'^c``, ``s' = s - 1/2``: the tensor product of the cubic Bernstein-to-centred-power
+    change of basis ``B_i(s) = sum_a T[i, a] s'^a``."""
+    x = np.array([-0.5, -0.25, 0.0, 0.25, 0.5])  # samples of s' in [-1/2, 1/2]
+    s = x + 0.5
+    bern = np.stack([(1 - s) ** 3, 3 * s * (1 - s) ** 2, 3 * s**2 * (1 - s), s**3], axis=1)  # (5, 4)
+    vander = np.vander(x, 4, increasing=True)  # (5, 4): powers of s'
+    T = np.linalg.lstsq(vander, bern, rcond=None)[0].T  # B_i = sum_a T[i, a] s'^a (exact: cubics)
+    basis = np.einsum("ia,jb,kc->abcijk", T, T, T).reshape(64, 64)
+    basis.setflags(write=False)
+    return basis
+
+
 def _clamped_knots(n: int) -> np.ndarray:
     """Clamped uniform cubic knot vector for ``n > 4`` control points: ``n + 4`` knots on [0, 1]."""
     spans = n - 3
@@ -478,6 +496,9 @@ class FFD:
         # functions per axis: low-degree Bernstein, every B-spline), "general" (Bernstein, any degree)
         if self._shape == (4, 4, 4):
             self._path = "tricubic"
+            # on GPUs the tricubic path evaluates the centred power form from the rest points
+            # (arithmetic-bound there; on one CPU thread the Bernstein form's parallel sums win)
+            self._power = dev.is_cuda
         elif self._bspline == 1 or max(self._shape) <= 4:
             self._path = "small"
         else:
@@ -512,6 +533,8 @@ class FFD:
         self._offsets_host = np.empty((lattice.control_point_count, 3), dtype=np.float64)
         self._offsets_host32 = np.empty((lattice.control_point_count, 3), dtype=np.float32)
         self._offsets = wp.empty(lattice.control_point_count, dtype=wp.vec3, device=dev)
+        self._coeffs: Any = None  # power-form coefficients of device-side control points
+        self._commands: dict = {}  # recorded (and on the CPU, thread-split) launches per buffers
         self._out = wp.empty(n, dtype=wp.vec3, device=dev)
         self._normals_in: Any = None  # allocated on the first call with normals, then reused
         self._normals_out: Any = None
@@ -553,6 +576,18 @@ class FFD:
                 )
             if control_points.device != self.device:
                 raise ValueError(f"control_points lives on {control_points.device}, but this FFD runs on {self.device}")
+            if host_param and self._power_path():  # straight to power-form coefficients
+                if self._coeffs is None:
+                    self._coeffs = wp.empty(64, dtype=wp.vec3, device=self.device)
+                    self._power_basis = wp.array(_power_basis().astype(np.float32), dtype=wp.float32, device=self.device)
+                wp.launch(
+                    K.ffd_power_coefficients_kernel,
+                    dim=64,
+                    inputs=[control_points, self._rest_cp, self._power_basis],
+                    outputs=[self._coeffs],
+                    device=self.device,
+                )
+                return self._coeffs
             wp.launch(
                 K.ffd_offsets_kernel,
                 dim=len(self._offsets),
@@ -573,10 +608,13 @@ class FFD:
                 f"control_points are displaced by up to {largest:.3g} from the rest lattice: beyond the "
                 f"float32 range of the kernels (at most {_FLOAT32_LARGEST:g})"
             )
-        self._offsets_host32[...] = self._offsets_host
         if host_param:
-            # 4x4x4 points-only: the offsets travel as a kernel parameter, no upload
+            # 4x4x4 points-only: the offsets (or their power form) travel as a kernel parameter
+            if self._power_path():
+                return K.mat64x3.from_buffer_copy((_power_basis() @ self._offsets_host).astype(np.float32))
+            self._offsets_host32[...] = self._offsets_host
             return K.mat64x3.from_buffer_copy(self._offsets_host32)
+        self._offsets_host32[...] = self._offsets_host
         self._offsets.assign(self._offsets_host32)
         return self._offsets
 
@@ -601,7 +639,7 @@ class FFD:
 
         dev = self.device
         n = self.vertex_count
-        param = normals is None and self._path == "tricubic" and not V.is_warp_array(control_points)
+        param = normals is None and self._path == "tricubic" and (self._power_path() or not V.is_warp_array(control_points))
         offsets = self._offsets_device(control_points, host_param=param)
         target = self._out if out is None else output_array(out, n, wp.vec3, dev, name="out")
         if normals is None:
@@ -642,7 +680,12 @@ class FFD:
 
         nx, ny, nz = self._shape
         small = self._path != "general"  # a tricubic lattice has at most 4 functions per axis too
-        if normals_in is None and self._path == "tricubic":
+        if normals_in is None and self._power_path():
+            param = isinstance(offsets, K.mat64x3)
+            kernel = K.FFD_POWER_PARAM if param else K.FFD_POWER_ARRAY
+            args = [self._coords, self._rest, offsets, self._origin32, self._axes32, self._axes_inv32, float(self.falloff)]
+            outputs = [points]
+        elif normals_in is None and self._path == "tricubic":
             param = isinstance(offsets, K.mat64x3)
             kernel = K.FFD_TRICUBIC_PARAM if param else K.FFD_TRICUBIC_ARRAY
             args = [self._coords, self._rest, offsets]
@@ -663,7 +706,28 @@ class FFD:
                 kernel, args = K.ffd_deform_general_normals_kernel, [self._coords, self._rest, normals_in, offsets, nx, ny, nz]
             args += [self._origin32, self._axes32, self._axes_inv32, float(self.falloff)]
             outputs = [points, normals]
-        wp.launch(kernel, dim=self.vertex_count, inputs=args, outputs=outputs, device=self.device)
+        key = (kernel, id(points), id(normals_in), id(normals), None if isinstance(offsets, K.mat64x3) else id(offsets))
+        entry = self._commands.get(key)
+        # every kernel's arguments start with the per-point arrays coords, rest (, normals_in),
+        # then the offsets
+        per_point = 3 if normals_in is not None else 2
+        if entry is None:
+            from .device import RecordedLaunch
+
+            split = [True] * per_point + [False] * (len(args) - per_point) + [True] * len(outputs)
+            cmd = RecordedLaunch(kernel, self.vertex_count, args, outputs, self.device, split)
+            if len(self._commands) >= 8:  # a caller passing fresh arrays every frame: keep a few
+                self._commands.pop(next(iter(self._commands)))
+            self._commands[key] = (cmd, (points, normals_in, normals, offsets))  # the ids stay valid
+        else:
+            cmd = entry[0]
+            if isinstance(offsets, K.mat64x3):  # by value: this frame's offsets
+                cmd.set_param(per_point, offsets)
+        cmd.launch()
+
+    def _power_path(self) -> bool:
+        """Whether points-only frames take the power-form kernel (4x4x4 lattice on a GPU)."""
+        return self._path == "tricubic" and getattr(self, "_power", False)
 
     # ------------------------------------------------------------------ direct manipulation
     def _affine_rows(self, indices: np.ndarray) -> tuple[Any, np.ndarray]:

@@ -19,7 +19,7 @@ import numpy as np
 
 from . import _validate as V
 
-__all__ = ["Skinning", "skin", "normalize_weights", "limit_influences", "METHODS", "WEIGHT_TOLERANCE"]
+__all__ = ["Skinning", "skin", "normalize_weights", "limit_influences", "quantize_weights", "METHODS", "WEIGHT_TOLERANCE"]
 
 METHODS = ("lbs", "dqs")
 WEIGHT_TOLERANCE = 1e-4  # |sum_j w_ij - 1| allowed without normalize=True
@@ -85,6 +85,32 @@ def limit_influences(indices: Any, weights: Any, k: int) -> tuple[np.ndarray, np
         kept_w = np.concatenate([kept_w, np.zeros((len(w), pad))], axis=1)
         kept_i = np.concatenate([kept_i, np.zeros((len(w), pad), dtype=kept_i.dtype)], axis=1)
     return np.ascontiguousarray(kept_i, dtype=np.int32), normalize_weights(kept_w)
+
+
+def quantize_weights(weights: Any) -> np.ndarray:
+    """16-bit fixed-point weights whose rows sum to exactly 65535 (``w_ij ~ q_ij / 65535``).
+
+    Each weight is rounded down, then the rows' shortfalls are made up by rounding up the entries
+    with the largest remainders, so every ``|q_ij / 65535 - w_ij| < 1 / 65535`` and the dequantized
+    rows stay convex: a rigid motion is still reproduced exactly by LBS (up to float32 rounding).
+
+    Args:
+        weights: ``(n, k)`` convex weights (non-negative, rows summing to 1).
+
+    Returns:
+        ``(n, k)`` uint32 array of values in ``[0, 65535]``.
+    """
+    w = V.float_array("weights", weights, (None, None))
+    if (w < 0.0).any() or np.abs(w.sum(axis=1) - 1.0).max(initial=0.0) > WEIGHT_TOLERANCE:
+        raise ValueError("weights must be convex (non-negative rows summing to 1) to be quantized")
+    scaled = np.clip(w, 0.0, 1.0) * 65535.0
+    q = np.floor(scaled).astype(np.int64)
+    short = 65535 - q.sum(axis=1)  # in [0, k) up to the 1e-4 tolerance of the row sums
+    order = np.argsort(-(scaled - q), axis=1, kind="stable")
+    bump = np.arange(w.shape[1])[None, :] < short[:, None]
+    ranked = np.take_along_axis(q, order, axis=1) + bump
+    np.put_along_axis(q, order, ranked, axis=1)
+    return np.clip(q, 0, 65535).astype(np.uint32)
 
 
 def _check_weights(w: np.ndarray) -> None:
@@ -157,10 +183,14 @@ class Skinning:
     ``UsdSkel.SkinPoints`` for rigid, scaled and sheared matrices); for mirrored joints UsdSkel
     splits differently and the results differ.
 
-    Influences are stored as ``(n, k)`` int32 / float32 arrays, or packed as ``(n, k/4)``
-    ``vec4i`` / ``vec4`` when ``k`` is a multiple of 4 (four influences per 16-byte load); the
-    joint matrices as three ``vec4`` rows per joint (LBS) or two ``vec4`` per joint (DQS),
-    converted once per frame by a kernel over joints. A frame allocates nothing on the device
+    Influences are stored sorted by decreasing weight (slot 0 is the pivot), as one ``vec4ui`` /
+    ``vec4`` pair per vertex when ``k = 4`` (two 16-byte loads), ``(n, k/4)`` of them when ``k`` is
+    another multiple of 4, ``(n, k)`` int32 / float32 otherwise; with ``compress=True`` as four
+    byte indices in one uint32 and four 16-bit fixed-point weights in two (12 bytes a vertex
+    instead of 32, about 1.35x faster on an H100; see ``benchmarks/RESULTS.md`` for the measured
+    error). The joint matrices travel as three ``vec4`` rows per joint (LBS) or two ``vec4`` per
+    joint (DQS), converted once per frame by a kernel over joints. On the CPU each frame's vertex
+    launch is split over :func:`warpdeform.device.cpu_threads` threads. A frame allocates nothing on the device
     (the buffers for ``J`` joints are made by the first frame or by ``joint_count=``), so with
     device-side transforms and ``out=`` it can be captured in a CUDA graph.
 
@@ -177,12 +207,17 @@ class Skinning:
         joint_count: optional number of joints; when given, every joint buffer is allocated
             here and :meth:`deform` requires exactly this many matrices. Otherwise buffers are
             sized by the first frame (and re-sized only if the joint count changes).
+        compress: store the influences compressed (at most 4 per vertex, joint indices below
+            256): weights rounded to multiples of 1/65535 with rows still summing to 1
+            (:func:`quantize_weights`), so each weight moves by less than 1.6e-5.
         device: Warp device (``None``: Warp's default).
 
     Attributes:
         vertex_count: ``n``.
         influence_count: ``k``.
         min_joint_count: ``max(joint_indices) + 1``, the fewest matrices a frame may have.
+        compressed: whether the influences are stored compressed.
+        weight_error: largest ``|stored - given|`` weight (0 unless compressed).
 
     Raises:
         ValueError: wrong shapes, NaN/inf, negative indices, weights that are not convex.
@@ -207,6 +242,7 @@ class Skinning:
         normals: Any = None,
         normalize: bool = False,
         joint_count: int | None = None,
+        compress: bool = False,
         device: Any = None,
     ):
         import warp as wp
@@ -224,15 +260,14 @@ class Skinning:
         self.has_normals = normals is not None
 
         self._rest = to_warp(rest, wp.vec3, self.device, name="points")
-        k = self.influence_count
-        self._layout = "packed" if k % 4 == 0 else "scalar"
+        # slot 0 holds the largest weight (the DQS pivot; the first on ties, as UsdSkel picks it)
+        order = np.argsort(-w, axis=1, kind="stable")
+        idx = np.take_along_axis(idx, order, axis=1)
+        w = np.take_along_axis(w, order, axis=1)
+        self.compressed = bool(compress)
+        self.weight_error = 0.0
         self._commands: dict = {}  # recorded launches per (method, transforms, out, normals_out)
-        if self._layout == "packed":  # four influences per 16-byte load
-            self._indices = wp.array(idx.reshape(n, k // 4, 4), dtype=wp.vec4i, device=self.device)
-            self._weights = wp.array(w.astype(np.float32).reshape(n, k // 4, 4), dtype=wp.vec4, device=self.device)
-        else:
-            self._indices = wp.array(idx, dtype=wp.int32, device=self.device)
-            self._weights = wp.array(w.astype(np.float32), dtype=wp.float32, device=self.device)
+        self._indices, self._weights, self._layout = self._pack_influences(idx, w)
         self._points = wp.empty(n, dtype=wp.vec3, device=self.device)
         self._rest_normals = None
         self._normals = None
@@ -249,6 +284,35 @@ class Skinning:
                 raise ValueError(f"joint_indices contains {self.min_joint_count - 1}, but joint_count is {jc}")
             self._fixed_joint_count = jc
             self._joint_buffers(jc)
+
+    def _pack_influences(self, idx: np.ndarray, w: np.ndarray) -> tuple[Any, Any, str]:
+        """Upload the (sorted) influences in the layout the vertex kernels read fastest."""
+        import warp as wp
+
+        n, k = idx.shape
+        d = self.device
+        if self.compressed:
+            if k > 4:
+                raise ValueError(f"compress=True stores at most 4 influences per vertex, got k={k} (see limit_influences)")
+            if self.min_joint_count > 256:
+                raise ValueError(f"compress=True stores joint indices as bytes (at most 256 joints), but joint_indices contains {self.min_joint_count - 1}")
+            if k < 4:  # pad with weight-0 slots on joint 0
+                idx = np.concatenate([idx, np.zeros((n, 4 - k), dtype=idx.dtype)], axis=1)
+                w = np.concatenate([w, np.zeros((n, 4 - k))], axis=1)
+            q = quantize_weights(w)
+            self.weight_error = float(np.abs(q / 65535.0 - w).max()) if n else 0.0
+            u = idx.astype(np.uint32)
+            words = u[:, 0] | (u[:, 1] << 8) | (u[:, 2] << 16) | (u[:, 3] << 24)
+            pairs = np.stack([q[:, 0] | (q[:, 1] << 16), q[:, 2] | (q[:, 3] << 16)], axis=1).astype(np.uint32)
+            return wp.array(words, dtype=wp.uint32, device=d), wp.array(pairs, dtype=wp.vec2ui, device=d), "compressed"
+        w32 = w.astype(np.float32)
+        if k == 4:  # one 16-byte load each
+            ii = wp.array(idx.astype(np.uint32), dtype=wp.vec4ui, device=d)
+            return ii, wp.array(w32, dtype=wp.vec4, device=d), "vec4"
+        if k % 4 == 0:  # four influences per 16-byte load
+            ii = wp.array(idx.reshape(n, k // 4, 4), dtype=wp.vec4i, device=d)
+            return ii, wp.array(w32.reshape(n, k // 4, 4), dtype=wp.vec4, device=d), "packed"
+        return wp.array(idx, dtype=wp.int32, device=d), wp.array(w32, dtype=wp.float32, device=d), "scalar"
 
     def __repr__(self) -> str:
         return (
@@ -275,19 +339,22 @@ class Skinning:
         self._rows = wp.empty((count, 3), dtype=wp.vec4, device=d)
         self._dq = wp.empty((count, 2), dtype=wp.vec4, device=d)
         self._scale_rows = wp.empty((count, 3), dtype=wp.vec4, device=d)
-        self._nonrigid = wp.empty(count, dtype=wp.int32, device=d)
+        self._frame_scaled = wp.zeros(1, dtype=wp.int32, device=d)
         self._joint_count = count
         self._commands.clear()
 
     def _launches(self, method: str, M: Any, points: Any, normals: Any) -> list:
-        """The frame's two launches (joint kernel, vertex kernel), recorded once per combination of
-        method and arrays and replayed after: this skips Warp's per-launch argument packing."""
+        """The frame's work (joint kernel, vertex kernel; for DQS first the frame flag's reset) as
+        callables, recorded once per combination of method and arrays and replayed after: this
+        skips Warp's per-launch argument packing. On the CPU the vertex launch is split over
+        threads (:class:`warpdeform.device.RecordedLaunch`)."""
         key = (method, id(M), id(points), id(normals))
         entry = self._commands.get(key)
         if entry is not None:
             return entry[0]
         import warp as wp
 
+        from .device import RecordedLaunch
         from .kernels import skinning as K
 
         d, J, n = self.device, self._joint_count, self.vertex_count
@@ -295,19 +362,24 @@ class Skinning:
         rest = [self._rest] if normals is None else [self._rest, self._rest_normals]
         outs = [points] if normals is None else [points, normals]
         if method == "lbs":
-            joint = wp.launch(K.pack_rows_kernel, dim=J, inputs=[M], outputs=[self._rows], device=d, record_cmd=True)
-            joint_data = [self._indices, self._weights, self._rows]
+            joint = [wp.launch(K.pack_rows_kernel, dim=J, inputs=[M], outputs=[self._rows], device=d, record_cmd=True).launch]
+            joint_data = [self._rows]
         else:
-            joint = wp.launch(
-                K.dual_quaternion_kernel,
-                dim=J,
-                inputs=[M, _SCALE_TOLERANCE],
-                outputs=[self._dq, self._scale_rows, self._nonrigid],
-                device=d,
-                record_cmd=True,
-            )
-            joint_data = [self._indices, self._weights, self._dq, self._scale_rows, self._nonrigid]
-        cmds = [joint, wp.launch(vertex, dim=n, inputs=[*rest, *joint_data], outputs=outs, device=d, record_cmd=True)]
+            joint = [
+                self._frame_scaled.zero_,
+                wp.launch(
+                    K.dual_quaternion_kernel,
+                    dim=J,
+                    inputs=[M, _SCALE_TOLERANCE],
+                    outputs=[self._dq, self._scale_rows, self._frame_scaled],
+                    device=d,
+                    record_cmd=True,
+                ).launch,
+            ]
+            joint_data = [self._dq, self._scale_rows, self._frame_scaled]
+        inputs = [*rest, self._indices, self._weights, *joint_data]
+        split = [True] * (len(rest) + 2) + [False] * len(joint_data) + [True] * len(outs)
+        cmds = [*joint, RecordedLaunch(vertex, n, inputs, outs, d, split).launch]
         if len(self._commands) >= 8:  # a caller passing fresh arrays every frame: keep a few
             self._commands.pop(next(iter(self._commands)))
         self._commands[key] = (cmds, (M, points, normals))  # the arrays stay alive with their ids
@@ -380,8 +452,8 @@ class Skinning:
                 normals_out, self.vertex_count, wp.vec3, self.device, name="normals_out"
             )
         M = self._upload(transforms)
-        for cmd in self._launches(m, M, points, normals):
-            cmd.launch()
+        for launch in self._launches(m, M, points, normals):
+            launch()
         p = out if out is not None else to_numpy(points)
         if normals is None:
             return p
