@@ -44,6 +44,8 @@ worker processes); :func:`warm_workers` compiles them on one worker per host bef
 
 from __future__ import annotations
 
+import asyncio
+import concurrent.futures
 import contextlib
 import csv
 import glob
@@ -508,6 +510,11 @@ def _run_task(job: Job, expected: dict[str, Any], attempt: int, force: bool, bef
             face_count=expected.get("faces"),
         ):
             row.update(status="skipped", frames=expected["frames"], seconds=time.perf_counter() - t0)
+            if os.path.getmtime(job.out) >= expected.get("batch_started", math.inf):
+                # written by this batch: a worker finished it and died before its result was
+                # collected, and Dask ran the task again
+                row["status"] = "done"
+                row["warnings"] = ["written earlier in this batch by a worker that was lost before reporting"]
             return row
         from .export import export_animation
 
@@ -642,7 +649,8 @@ def connect(client: Any = None, *, workers: int | None = None) -> Iterator[Any]:
         with Client(client, timeout="10s") as c:
             yield c
         return
-    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+    # HTTP server on a free loopback port: concurrent batches on one machine do not collide on 8787
+    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address="127.0.0.1:0") as cluster:
         with Client(cluster) as c:
             yield c
 
@@ -715,6 +723,7 @@ def export_many(
 def _inspect(client: Any, todo: dict[int, Job], reports: dict[int, JobReport], raw: Sequence[Any]) -> dict[int, dict[str, Any]]:
     """Load each distinct rig once on the cluster; mark jobs with an unloadable rig or an unknown
     clip invalid; return each remaining job's expected frame count, first time code and faces."""
+    started = time.time()
     groups: dict[tuple[str, int | None], list[int]] = {}
     for i, job in todo.items():
         groups.setdefault((job.rig, job.skin), []).append(i)
@@ -737,7 +746,8 @@ def _inspect(client: Any, todo: dict[int, Job], reports: dict[int, JobReport], r
             if isinstance(clip, str):
                 reports[i] = _report(i, job, raw[i], "invalid", error=clip)
                 continue
-            expected[i] = {"animation": clip[0], "frames": clip[1], "start_frame": clip[2], "faces": info["faces"]}
+            expected[i] = {"animation": clip[0], "frames": clip[1], "start_frame": clip[2], "faces": info["faces"],
+                           "batch_started": started}
     return expected
 
 
@@ -778,13 +788,11 @@ def _run(
             i = index_of.pop(fut.key)
             live.pop(fut.key, None)
             job = todo[i]
-            if fut.status == "finished":
+            try:
+                # a result held by a worker that dies before we fetch it is recomputed: result() waits
                 row = fut.result()
-            else:  # the task itself did not finish: workers kept dying (KilledWorker) or it was cancelled
-                try:
-                    exc = fut.exception()
-                except Exception as e:  # CancelledError
-                    exc = e
+            except (Exception, asyncio.CancelledError, concurrent.futures.CancelledError) as exc:
+                # the task itself did not finish: its workers kept dying (KilledWorker) or it was cancelled
                 row = {"status": "failed", "error": _one_line(exc), "fatal": True}
             fut.release()
             if row["status"] == "failed" and not row.get("fatal") and attempts[i] <= retries:
