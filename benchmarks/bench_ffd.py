@@ -167,7 +167,7 @@ def run(device=None, *, sizes=None, quick: bool = False, repeats: int | None = N
                 try:
                     t_k = kernel_time(ffd, cp, out, normals_dev, out_n, device, host_param=host_param)
                     add(row("ffd", label, "warp", "kernel", seconds=t_k, repeats=20, **common))
-                except (AttributeError, TypeError) as exc:  # private API changed: report, go on
+                except Exception as exc:  # noqa: BLE001 (private API changed: report, go on)
                     print(f"  (kernel-only timing of {label} unavailable: {exc})")
             if graphs and device_cp:
                 try:

@@ -399,10 +399,11 @@ def targets(doc: dict) -> list[dict]:
             ("DQS k=4, 1M vertices", "skinning", "dqs k=4"),
         ):
             w = find(rows, bench=bench, case=case, impl="warp", timing="frame", size=ONE_M)
-            bases = [("numpy", ">= 3x numpy", 3.0)]
+            bases = [("numpy", ">= 3x numpy", lambda x: x >= 3.0)]
             if bench == "skinning":
-                bases += [("usdskel", "faster than UsdSkel serial", 1.0), ("usdskel_mt", "faster than UsdSkel threaded", 1.0)]
-            for impl, goal, need in bases:
+                faster = lambda x: x > 1.0  # noqa: E731
+                bases += [("usdskel", "faster than UsdSkel serial", faster), ("usdskel_mt", "faster than UsdSkel threaded", faster)]
+            for impl, goal, ok in bases:
                 label = f"{name}: Warp vs {impl}"
                 b = find(rows, bench=bench, case=case, impl=impl, size=ONE_M)
                 if w is None or b is None:
@@ -411,7 +412,7 @@ def targets(doc: dict) -> list[dict]:
                     continue
                 out.append(dict(target=label, measured=f"Warp {_fmt_ms(w['seconds'])}",
                                 reference=f"{impl} {_fmt_ms(b['seconds'])}", ratio=f"{b['speedup']:.2f}x", goal=goal,
-                                met="met" if b["speedup"] >= need and (need > 1.0 or b["speedup"] > 1.0) else "missed"))
+                                met="met" if ok(b["speedup"]) else "missed"))
     # shape matching at 1M particles: reported (no numeric goal)
     for mode in ("rigid", "linear", "quadratic"):
         case = f"{mode}, cluster per particle"
@@ -747,6 +748,7 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f"cannot read results JSON {str(path)!r}: {exc}")
         if not isinstance(doc, dict) or doc.get("schema") != SCHEMA or "rows" not in doc:
             ap.error(f"{path} is not a run.py results file (schema {SCHEMA})")
+        doc["rows"] = [r for r in doc["rows"] if _is_row(r)]  # anything else is not ours to tabulate
         write_outputs(doc, out_dir, results_md, write_json=False, make_plot=not args.no_plot)
         return 0
     if not args.device:
