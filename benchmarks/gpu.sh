@@ -5,7 +5,9 @@
 # (everything in one process, about 6 minutes): its results-cuda0.json and throughput PNG go to $OUT
 # too; bring the JSON back and render RESULTS.md here with
 #   python benchmarks/run.py --from-json <fetched>/results-cuda0.json
-# ("run-quick": the same with --quick, files named results-cuda0-quick.json).
+# ("run-quick": the same with --quick, files named results-cuda0-quick.json). If one command cannot hold
+# it all, split it: run.py --only ceiling,ffd,skinning in one call and --only shape_matching,export in the
+# next, then pass both JSONs to --from-json (they are merged).
 set -uo pipefail
 export PYTHONPATH=$HOME/warpsite${PYTHONPATH:+:$PYTHONPATH}
 export PYTHONUNBUFFERED=1

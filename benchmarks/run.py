@@ -3,7 +3,7 @@
 ``RESULTS.md`` and as a throughput plot.
 
     python benchmarks/run.py --device cpu|cuda:0 [--quick] [--only ffd,skinning,...]
-    python benchmarks/run.py --from-json benchmarks/results-cuda0.json     # render only
+    python benchmarks/run.py --from-json DOWNLOADS/results-cuda0.json     # render only (JSONs merged if several)
     python benchmarks/run.py --device cuda:0 --results-only                 # the same, default path
 
 Outputs (``<slug>``: the device without punctuation, ``cpu``, ``cuda0``; quick runs add
@@ -687,6 +687,30 @@ def plot(doc: dict, path: Path) -> str | None:
 
 
 # ------------------------------------------------------------------------------ main
+def merge(docs: list[dict]) -> dict:
+    """One document from runs of the same device (e.g. ``--only ffd,skinning`` and ``--only
+    shape_matching,export`` in two commands): the first run's machine and ceilings (the first that
+    has ceilings), every row and note, later sections replacing earlier ones of the same name."""
+    first = docs[0]
+    for d in docs[1:]:
+        if (d.get("slug"), bool(d.get("quick"))) != (first.get("slug"), bool(first.get("quick"))):
+            raise ValueError(f"cannot merge results of {d.get('slug')!r} (quick={bool(d.get('quick'))}) into "
+                             f"{first.get('slug')!r} (quick={bool(first.get('quick'))})")
+    if len(docs) == 1:
+        return first
+    out = dict(first, rows=[], notes=[], sections={})
+    out["command"] = " + ".join(d.get("command", "?") for d in docs)
+    out["ceilings"] = next((d["ceilings"] for d in docs if d.get("ceilings")), {})
+    out["partial"] = any(d.get("partial") for d in docs)
+    for d in docs:
+        out["rows"] += d["rows"]
+        out["notes"] += [n for n in d.get("notes", []) if n not in out["notes"]]
+        out["sections"].update(d.get("sections", {}))
+        if d.get("export") and not out.get("export"):
+            out["export"] = d["export"]
+    return out
+
+
 def json_path(doc: dict, out_dir: Path) -> Path:
     return Path(out_dir) / f"results-{doc['slug']}{'-quick' if doc.get('quick') else ''}.json"
 
@@ -726,7 +750,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--results-md", default=str(HERE / "RESULTS.md"), help="the RESULTS file to update")
     ap.add_argument("--no-results-md", action="store_true", help="leave RESULTS.md alone")
     ap.add_argument("--no-plot", action="store_true", help="write no PNG")
-    ap.add_argument("--from-json", default=None, metavar="FILE", help="render RESULTS and the plot from this JSON; measure nothing")
+    ap.add_argument("--from-json", nargs="+", default=None, metavar="FILE",
+                    help="render RESULTS and the plot from these JSONs (several: runs of one device with different --only, "
+                         "merged); the JSON is also written to --out-dir; measures nothing")
     ap.add_argument("--results-only", action="store_true", help="render from the JSON of --device (and --quick) in --out-dir")
     args = ap.parse_args(argv)
     only = [s.strip() for s in args.only.split(",") if s.strip()]
@@ -737,19 +763,28 @@ def main(argv: list[str] | None = None) -> int:
     results_md = None if args.no_results_md else Path(args.results_md)
     if args.from_json or args.results_only:
         if args.from_json:
-            path = Path(args.from_json)
+            paths = [Path(p) for p in args.from_json]
         elif args.device:
-            path = out_dir / f"results-{slug_of(args.device)}{'-quick' if args.quick else ''}.json"
+            paths = [out_dir / f"results-{slug_of(args.device)}{'-quick' if args.quick else ''}.json"]
         else:
             ap.error("--results-only needs --device (or use --from-json FILE)")
+        docs = []
+        for path in paths:
+            try:
+                doc = json.loads(path.read_text())
+            except (OSError, ValueError) as exc:
+                ap.error(f"cannot read results JSON {str(path)!r}: {exc}")
+            if not isinstance(doc, dict) or doc.get("schema") != SCHEMA or "rows" not in doc:
+                ap.error(f"{path} is not a run.py results file (schema {SCHEMA})")
+            docs.append(doc)
         try:
-            doc = json.loads(path.read_text())
-        except (OSError, ValueError) as exc:
-            ap.error(f"cannot read results JSON {str(path)!r}: {exc}")
-        if not isinstance(doc, dict) or doc.get("schema") != SCHEMA or "rows" not in doc:
-            ap.error(f"{path} is not a run.py results file (schema {SCHEMA})")
+            doc = merge(docs)
+        except ValueError as exc:
+            ap.error(str(exc))
         doc["rows"] = [r for r in doc["rows"] if _is_row(r)]  # anything else is not ours to tabulate
-        write_outputs(doc, out_dir, results_md, write_json=False, make_plot=not args.no_plot)
+        # keep the JSON beside RESULTS.md (it may come from a read-only download folder)
+        copy_json = len(paths) > 1 or paths[0].resolve() != json_path(doc, out_dir).resolve()
+        write_outputs(doc, out_dir, results_md, write_json=copy_json, make_plot=not args.no_plot)
         return 0
     if not args.device:
         ap.error("--device is required (cpu or cuda:N), or --from-json FILE to render")

@@ -148,7 +148,27 @@ def test_from_json_renders_results_and_plot(run, common, tmp_path, capsys):
         assert "](out/throughput-cpu.png)" in text
     else:
         assert not png.exists() and "matplotlib is not installed" in capsys.readouterr().out
-    assert not (out / "results-cpu.json").exists()  # rendering writes no JSON
+    assert json.loads((out / "results-cpu.json").read_text())["rows"] == doc["rows"]  # kept beside the results
+
+
+def test_from_json_merges_runs_of_one_device(run, common, tmp_path):
+    rows = _cpu_rows(common)
+    a = _doc(run, common, "cpu", rows[:2], {"copy": 20e9, "copy_mib": 256})
+    b = _doc(run, common, "cpu", rows[2:], {})
+    b["sections"] = {"skinning": {"seconds": 2.0}}
+    paths = []
+    for name, doc in (("a.json", a), ("b.json", b)):
+        paths.append(tmp_path / name)
+        paths[-1].write_text(json.dumps(doc))
+    results = tmp_path / "RESULTS.md"
+    assert run.main(["--from-json", *map(str, paths), "--out-dir", str(tmp_path), "--results-md", str(results), "--no-plot"]) == 0
+    merged = json.loads((tmp_path / "results-cpu.json").read_text())
+    assert merged["rows"] == rows and merged["ceilings"]["copy"] == 20e9
+    assert set(merged["sections"]) == {"ffd", "skinning"}
+    assert "LBS k=4, 1M vertices: Warp vs numpy" in results.read_text()
+    c = _doc(run, common, "cuda:0", [], {})
+    with pytest.raises(ValueError, match="cannot merge results of 'cuda0'"):
+        run.merge([a, c])
 
 
 def test_bad_arguments(run, tmp_path):
