@@ -162,13 +162,17 @@ def graph_time(s, M_device, method, out, device, normals_out=None) -> float:
 # method, influences per vertex, with normals (baselines run for the cases without normals);
 # add a case here to benchmark it (run.py picks the list up). Optional keys: "options" (keyword
 # arguments for the Skinning constructor, e.g. a storage option), "label" (the row's case name,
-# default "lbs k=4" etc.), "bytes" (bytes a vertex moves once, if the layout differs)
+# default "lbs k=4" etc.), "bytes" (bytes a vertex moves once, if the layout differs),
+# "baselines" (False: time Warp only)
 CASES = [
     dict(method="lbs", k=4, normals=False),
     dict(method="lbs", k=8, normals=False),
     dict(method="dqs", k=4, normals=False),
     dict(method="dqs", k=8, normals=False),
     dict(method="dqs", k=4, normals=True),
+    # influences as u8 joint indices and u16 weights: 12 B a vertex instead of 32 (no baselines: same problem)
+    dict(method="lbs", k=4, normals=False, options={"compress": True}, label="lbs k=4 compressed", bytes=36, baselines=False),
+    dict(method="dqs", k=4, normals=False, options={"compress": True}, label="dqs k=4 compressed", bytes=36, baselines=False),
 ]
 
 
@@ -276,7 +280,7 @@ def run(device=None, *, sizes=None, quick: bool = False, cases=None, joints: int
                         add(row("skinning", label, "warp", "graph", seconds=t_g, repeats=5, **common))
                     except Exception as exc:  # graph capture unavailable: say so, go on
                         print(f"  (graph capture of {label} failed: {exc})")
-                if not baseline or with_normals:
+                if not baseline or with_normals or not case.get("baselines", True):
                     continue
                 base = dict(device="cpu", size=n)
                 t = median_time(lambda: fn(points, indices, weights, M), base_reps)
