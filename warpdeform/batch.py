@@ -532,6 +532,9 @@ def _run_task(job: Job, expected: dict[str, Any], attempt: int, force: bool, bef
                 device=device,
                 progress=False,
                 max_frames=job.max_frames,
+                # on the CPU the batch's parallelism is one worker process per core: a writer
+                # thread per export would only compete with the other workers (measured slower)
+                overlap=False if device == "cpu" else None,
             )
         _remove_stale_partials(job.out, wall0)
         row.update(
