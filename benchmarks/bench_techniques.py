@@ -23,7 +23,11 @@ FFD (4x4x4 tricubic, control points in the constant bank):
   lattice coordinates, Bernstein basis, factored per axis);
 * ``power rest``: reads the 12-byte rest point, maps it to lattice coordinates in float32 and
   evaluates the same polynomial in the power basis by Horner's rule (coefficients converted on
-  the host once per frame), writing ``rest + displacement``.
+  the host once per frame), writing ``rest + displacement`` (the library's kernel centres the
+  basis at 1/2 for accuracy: same instruction count); ``no bounds`` skips the inside test,
+  ``2/thread`` evaluates two points per thread, ``scalar`` one float chain per component,
+  ``device`` reads the coefficients from a device array instead of the constant bank;
+  ``bNNN``: NNN threads per block instead of 256.
 """
 
 from __future__ import annotations
@@ -387,6 +391,53 @@ def ffd_power_rest_x2(rest: wp.array(dtype=wp.vec3), coeffs: mat64x3, origin: wp
     points[i + half] = wp.where(iny, y + py, y)
 
 
+mat3x64 = wp.types.matrix(shape=(3, 64), dtype=wp.float32)
+
+
+@wp.kernel(enable_backward=False)
+def ffd_power_scalar(rest: wp.array(dtype=wp.vec3), coeffs: mat3x64, origin: wp.vec3, axes_inv: wp.mat33,
+                     points: wp.array(dtype=wp.vec3)):
+    # one float Horner chain per component (coeffs[d, (a * 4 + b) * 4 + c])
+    i = wp.tid()
+    x = rest[i]
+    c = axes_inv * (x - origin)
+    s = c[0]
+    t = c[1]
+    u = c[2]
+    out = wp.vec3()
+    for d in range(3):
+        acc = float(0.0)
+        for a0 in range(4):
+            Y = float(0.0)
+            for b0 in range(4):
+                base = (3 - a0) * 16 + (3 - b0) * 4
+                Z = ((coeffs[d, base + 3] * u + coeffs[d, base + 2]) * u + coeffs[d, base + 1]) * u + coeffs[d, base]
+                Y = Y * t + Z
+            acc = acc * s + Y
+        out[d] = acc
+    points[i] = x + out
+
+
+@wp.kernel(enable_backward=False)
+def ffd_power_device(rest: wp.array(dtype=wp.vec3), coeffs: wp.array(dtype=wp.vec3), origin: wp.vec3, axes_inv: wp.mat33,
+                     points: wp.array(dtype=wp.vec3)):
+    i = wp.tid()
+    x = rest[i]
+    c = axes_inv * (x - origin)
+    s = c[0]
+    t = c[1]
+    u = c[2]
+    disp = wp.vec3(0.0, 0.0, 0.0)
+    for a0 in range(4):
+        Y = wp.vec3(0.0, 0.0, 0.0)
+        for b0 in range(4):
+            base = (3 - a0) * 16 + (3 - b0) * 4
+            Z = ((coeffs[base + 3] * u + coeffs[base + 2]) * u + coeffs[base + 1]) * u + coeffs[base]
+            Y = Y * t + Z
+        disp = disp * s + Y
+    points[i] = x + disp
+
+
 def power_coefficients(offsets: np.ndarray) -> np.ndarray:
     """Bernstein (4, 4, 4, 3) control values to power-basis coefficients (a, b, c) of s^a t^b u^c."""
     # B_i(x) = sum_a T[i, a] x^a for the cubic Bernstein basis
@@ -511,7 +562,7 @@ def run_skinning(device, n, copy_bw, which):
 
 def run_ffd(device, n):
     rng = np.random.default_rng(2)
-    rest = rng.uniform(-0.2, 1.2, (n, 3)).astype(np.float32)
+    rest = rng.uniform(-0.02, 1.02, (n, 3)).astype(np.float32)  # 89% inside, as a lattice around a mesh
     offsets = rng.normal(scale=0.05, size=(4, 4, 4, 3))
     origin = np.zeros(3, np.float32)
     axes = np.eye(3, dtype=np.float32)
@@ -533,6 +584,10 @@ def run_ffd(device, n):
         ("power rest b512", ffd_power_rest, pw, 24, 512),
         ("power no bounds", ffd_power_rest_nobounds, pw, 24),
         ("power 2/thread", ffd_power_rest_x2, pw + [n // 2], 24, 256, n // 2),
+        ("power nob b128", ffd_power_rest_nobounds, pw, 24, 128),
+        ("power nob b64", ffd_power_rest_nobounds, pw, 24, 64),
+        ("power scalar", ffd_power_scalar, [rest_w, mat3x64(*power_coefficients(offsets).reshape(64, 3).T.ravel().astype(np.float32).tolist())] + pw[2:], 24),
+        ("power device", ffd_power_device, [rest_w, wp.array(power_coefficients(offsets).reshape(64, 3).astype(np.float32), dtype=wp.vec3, device=d)] + pw[2:], 24),
     ]
     results = []
     ref = None
