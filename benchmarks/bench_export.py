@@ -200,6 +200,37 @@ def _bake_usdskel(skel_path: str, out: str, codes: np.ndarray) -> float:
     return seconds
 
 
+def _split(rig: Any, clip: Any, out: str, *, device: str, method: str, fps: float, frames: int) -> tuple[float, float]:
+    """Seconds per frame of skinning (``deform`` into a device buffer, synchronized) and of
+    ``PointCacheWriter.write`` (including its periodic saves) in a serial loop: the bound of an
+    ideal overlap is the larger of the two."""
+    import warp as wp
+
+    from warpdeform import Skinning
+    from warpdeform.usd import PointCacheWriter
+    from warpdeform.usdskel import animation_time_codes
+
+    anim = rig.animation(clip)
+    times, codes = animation_time_codes(anim, fps, frames)
+    transforms = rig.skinning_transforms(anim.sample_many(times))
+    skinning = Skinning(rig.mesh.vertices, rig.joint_indices, rig.joint_weights, method=method,
+                        joint_count=rig.skeleton.joint_count, device=device)
+    points = wp.empty(rig.mesh.vertex_count, dtype=wp.vec3, device=device)
+    host = np.empty((rig.mesh.vertex_count, 3), np.float32)
+    skin = write = 0.0
+    with PointCacheWriter(out, rig.mesh.faces, fps=fps, start_frame=float(codes[0])) as writer:
+        for m in transforms:
+            t0 = time.perf_counter()
+            skinning.deform(m, out=points)
+            host[...] = points.numpy()  # synchronizes; a view on the CPU
+            t1 = time.perf_counter()
+            writer.write(host)
+            t2 = time.perf_counter()
+            skin += t1 - t0
+            write += t2 - t1
+    return skin / len(transforms), write / len(transforms)
+
+
 def _compare(ours_path: str, baked_path: str, frames: list[int]) -> float:
     """Largest |ours - UsdSkel| over the points of ``frames`` (time codes of both files)."""
     from pxr import Sdf, Usd, UsdGeom
@@ -287,8 +318,14 @@ def run(device: str = "cpu", quick: bool = False, *, vertices: int = 100_000, fp
                     "name": f"{name} {method}" + ("" if usd else " (null sink)"), "device": "cpu (UsdSkel)" if name == "usdskel-bake" else dev_label,
                     "vertices": rig.mesh.vertex_count, "frames": frames, "seconds": med[name], "fps": fps_side,
                     "baseline": "usdskel-bake", "ratio": None if base is None else fps_side / base,
+                    "best_seconds": min(seconds[name]),  # the least disturbed repeat (shared machines)
                 })
             if usd:
+                skin, write = _split(rig, clip, os.path.join(tmp, f"split-{method}.usdc"), device=device, method=method, fps=fps,
+                                     frames=frames)
+                notes.append(f"{method}: in a serial loop one frame is {skin * 1e3:.2f} ms of skinning (with read-back) and "
+                             f"{write * 1e3:.2f} ms of PointCacheWriter.write (Vt conversion, Set, extent, periodic saves): "
+                             f"an ideal overlap would run at {1 / max(skin, write):.0f} frames/s, before setup and the final save")
                 last = repeats - 1
                 ours = os.path.join(tmp, f"warpdeform-overlap-{method}-{last}.usdc")
                 baked = os.path.join(tmp, f"usdskel-bake-{method}-{last}.usdc")
@@ -328,10 +365,11 @@ def main() -> None:
         return
     for note in result["notes"]:
         print(note)
-    print(f"\n{'side':<26} {'device':<22} {'vertices':>8} {'frames':>6} {'seconds':>8} {'fps':>7} {'ratio':>6}")
+    print(f"\n{'side':<26} {'device':<22} {'vertices':>8} {'frames':>6} {'seconds':>8} {'fps':>7} {'ratio':>6} {'best fps':>8}")
     for r in result["rows"]:
         ratio = "-" if r["ratio"] is None else f"{r['ratio']:.2f}"
-        print(f"{r['name']:<26} {r['device'][:22]:<22} {r['vertices']:>8} {r['frames']:>6} {r['seconds']:8.3f} {r['fps']:7.1f} {ratio:>6}")
+        print(f"{r['name']:<26} {r['device'][:22]:<22} {r['vertices']:>8} {r['frames']:>6} {r['seconds']:8.3f} {r['fps']:7.1f} {ratio:>6}"
+              f" {r['frames'] / r['best_seconds']:8.1f}")
     for r in result["rows"]:
         if r["name"].startswith("warpdeform overlap") and r["ratio"] is not None:
             print(f"{r['name']}: {r['ratio']:.2f}x the frames/s of UsdSkel.BakeSkinning")
