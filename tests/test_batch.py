@@ -172,6 +172,19 @@ def test_failed_job_is_retried_then_reported(client, tmp_path):
     assert no_retry[0].status == "failed" and no_retry[0].attempts == 1
 
 
+def test_cuda_job_on_a_worker_without_gpu_fails_with_reason(client, tmp_path):
+    import warp as wp
+
+    if wp.is_cuda_available():
+        pytest.skip("this machine has CUDA")
+    jobs = [{"rig": str(DATA / "SimpleSkin.gltf"), "out": str(tmp_path / "gpu.usdc"), "device": "cuda"},
+            {"rig": str(DATA / "SimpleSkin.gltf"), "out": str(tmp_path / "rig.usda"), "device": "cuda", "usdskel": True}]
+    r = export_many(jobs, client=client, retries=1)
+    assert r[0].status == "failed" and r[0].attempts == 2
+    assert r[0].error.startswith("ValueError: device 'cuda' was asked for, but worker ") and r[0].error.endswith("has no CUDA device")
+    assert r[1].status == "done"  # UsdSkel does not skin: no device needed
+
+
 def kill_victims(job: Job, attempt: int) -> None:
     """Test hook: the first time a worker starts 'victim_now' it SIGKILLs its own process before
     exporting; the first time one starts 'victim_late' it arms a timer that SIGKILLs the process

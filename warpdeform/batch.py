@@ -71,6 +71,7 @@ __all__ = [
     "make_job",
     "run_job",
     "output_complete",
+    "worker_device",
     "warm_workers",
     "format_report",
 ]
