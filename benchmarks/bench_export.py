@@ -2,7 +2,7 @@
 (serial frame loop and overlapped loop) against UsdSkel's own ``UsdSkel.BakeSkinning`` on the
 same rig, in frames per second.
 
-    python benchmarks/bench_export.py [--device cpu] [--vertices 100000] [--fps 30] [--repeats 3] [--quick] [--json]
+    python benchmarks/bench_export.py [--device cpu] [--vertices 100000] [--fps 30] [--repeats 3] [--methods lbs,dqs] [--quick] [--json]
 
 The rig: the Fox of the glTF sample models (``../shared/assets/rigs/gltf/Fox.glb``: 24 joints, up
 to 4 influences, the 3.4 s "Survey" clip), its 576 triangles each split into ``s^2`` (a
@@ -22,7 +22,13 @@ Sides, all writing .usdc to the same disk, medians over ``--repeats`` (order rot
   ``Save()`` to .usdc. Skipped (with a note) where usd-core is missing; ours are still timed.
 
 Fairness check: on a few frames the points of the baked cache and of UsdSkel's bake must agree
-(to 1e-5 of the model size, float32 skinning on both sides).
+(to 1e-5 of the model size, float32 skinning on both sides); without usd-core, the serial and the
+overlapped loop must hand the writer the same bytes (a digest over all frames). A note splits a
+serial frame into skinning and writing: the larger bounds what overlapping can reach.
+
+``run(device, quick)`` returns ``{"rows": [{"name", "device", "vertices", "frames", "seconds"
+(median), "fps", "baseline": "usdskel-bake", "ratio" (fps / UsdSkel's fps, same method; None
+without usd-core), "best_seconds" (fastest repeat)}, ...], "notes": [...]}`` for ``run.py``.
 """
 
 from __future__ import annotations
