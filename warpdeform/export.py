@@ -17,8 +17,8 @@ Baking overlaps computing with writing (``overlap=``, on by default where it can
 into one of two pinned host buffers are asynchronous, so the host writes the previous frame while
 the device works, waiting only on the copy of the frame it is about to write. On the CPU, Warp
 kernels run synchronously on the calling thread (releasing the GIL), so a writer thread takes the
-frames from two buffer slots, in order. At most two frames are in flight, nothing is allocated
-per frame, an exception on either side stops both and propagates, and the file is the serial
+frames from two buffer slots, in order. At most two frames are in flight, no frame-sized buffer
+is allocated per frame (USD's own Vt copy aside), an exception on either side stops both and propagates, and the file is the serial
 loop's, bit for bit (``tests/test_export.py``). The USD side (``Vt`` conversion, ``Set``)
 holds the GIL, which caps the CPU overlap: measured in ``benchmarks/bench_export.py``.
 """
@@ -200,8 +200,8 @@ def _bake_overlapped_cuda(skinning: Any, frames: Any, writer: Any, with_normals:
     waits are on the event recorded after the copy of the frame about to be written. Buffer
     ``i % 2`` is refilled only after the host has written frame ``i - 2`` from it (program
     order), and the single device buffer is safe to overwrite because the stream runs the next
-    frame's kernels after the previous copy. Two frames at most are in flight, none allocated
-    in the loop.
+    frame's kernels after the previous copy. Two frames at most are in flight; the buffers are
+    made before the loop.
     """
     import warp as wp
 
