@@ -18,9 +18,10 @@ into one of two pinned host buffers are asynchronous, so the host writes the pre
 the device works, waiting only on the copy of the frame it is about to write. On the CPU, Warp
 kernels run synchronously on the calling thread (releasing the GIL), so a writer thread takes the
 frames from two buffer slots, in order. At most two frames are in flight, no frame-sized buffer
-is allocated per frame (USD's own Vt copy aside), an exception on either side stops both and propagates, and the file is the serial
-loop's, bit for bit (``tests/test_export.py``). The USD side (``Vt`` conversion, ``Set``)
-holds the GIL, which caps the CPU overlap: measured in ``benchmarks/bench_export.py``.
+is allocated per frame (USD's own Vt copy aside), an exception on either side stops both and
+propagates, and the file is the serial loop's, bit for bit (``tests/test_export.py``). The USD
+side (``Vt`` conversion, ``Set``) holds the GIL, which caps the CPU overlap: measured in
+``benchmarks/bench_export.py``.
 """
 
 from __future__ import annotations
