@@ -164,6 +164,7 @@ def output_array(out: Any, length: int | tuple[int, ...], dtype: Any, device: An
 _cpu_threads: int | None = None
 _pool: Any = None
 MIN_CHUNK = 16384  # fewer elements per thread than this are not worth a thread hand-off
+CHUNKS_PER_THREAD = 4
 
 
 def cpu_threads() -> int:
@@ -217,10 +218,12 @@ class RecordedLaunch:
 
     ``split`` marks the arguments indexed by the thread id (arrays whose first axis has one
     entry per element). On CUDA this is one recorded launch. On the CPU, with
-    ``threads = min(cpu_threads(), n // MIN_CHUNK) > 1``, it is ``threads`` recorded launches over
-    contiguous chunks, each passed views ``a[lo:hi]`` of the split arrays (the kernel sees its
-    chunk from index 0, which is why only element-indexed arrays may be split), run at once
-    from a thread pool; a CPU graph capture in progress gets the single launch.
+    ``threads = min(cpu_threads(), n // MIN_CHUNK) > 1``, it is up to ``CHUNKS_PER_THREAD *
+    threads`` recorded launches over contiguous chunks, each passed views ``a[lo:hi]`` of the
+    split arrays (the kernel sees its chunk from index 0, which is why only element-indexed
+    arrays may be split, and kernels with atomics must not be), taken in turn by the calling
+    thread and ``threads - 1`` pool threads; a CPU graph capture in progress gets the single
+    launch.
     """
 
     def __init__(self, kernel: Any, n: int, inputs: list, outputs: list, device: Any, split: list[bool]):
@@ -231,9 +234,12 @@ class RecordedLaunch:
         self.device = device
         self._whole = wp.launch(kernel, dim=n, inputs=inputs, outputs=outputs, device=device, record_cmd=True)
         self._chunks: list = []
-        threads = min(cpu_threads(), n // MIN_CHUNK) if device.is_cpu else 1
-        if threads > 1:
-            bounds = np.linspace(0, n, threads + 1).astype(int)
+        self._threads = min(cpu_threads(), n // MIN_CHUNK) if device.is_cpu else 1
+        if self._threads > 1:
+            # a few chunks per thread, taken in turn by whichever thread is free: a core that
+            # is slowed down (a busy or shared machine) then does less instead of holding up all
+            pieces = min(CHUNKS_PER_THREAD * self._threads, n // MIN_CHUNK)
+            bounds = np.linspace(0, n, pieces + 1).astype(int)
             for lo, hi in zip(bounds[:-1], bounds[1:]):
                 part = [a[lo:hi] if s else a for a, s in zip(args, split)]
                 self._chunks.append(
@@ -249,14 +255,26 @@ class RecordedLaunch:
     @property
     def threads(self) -> int:
         """Threads one replay uses."""
-        return max(1, len(self._chunks))
+        return self._threads
+
+    def _drain(self, counter: Any) -> None:
+        """Launch chunks until none is left (``next`` on a shared counter is atomic)."""
+        chunks = self._chunks
+        while True:
+            i = next(counter)
+            if i >= len(chunks):
+                return
+            chunks[i].launch()
 
     def launch(self) -> None:
         if not self._chunks or self.device.is_capturing:
             self._whole.launch()
             return
-        pool = _thread_pool(len(self._chunks) - 1)
-        futures = [pool.submit(cmd.launch) for cmd in self._chunks[1:]]
-        self._chunks[0].launch()
+        import itertools
+
+        counter = itertools.count()
+        pool = _thread_pool(self._threads - 1)
+        futures = [pool.submit(self._drain, counter) for _ in range(self._threads - 1)]
+        self._drain(counter)
         for f in futures:
             f.result()
