@@ -560,7 +560,7 @@ def run_skinning(device, n, copy_bw, which):
     return results
 
 
-def run_ffd(device, n):
+def run_ffd(device, n, which=("ffd",)):
     rng = np.random.default_rng(2)
     rest = rng.uniform(-0.02, 1.02, (n, 3)).astype(np.float32)  # 89% inside, as a lattice around a mesh
     offsets = rng.normal(scale=0.05, size=(4, 4, 4, 3))
@@ -590,6 +590,18 @@ def run_ffd(device, n):
         ("power device", ffd_power_device, [rest_w, wp.array(power_coefficients(offsets).reshape(64, 3).astype(np.float32), dtype=wp.vec3, device=d)] + pw[2:], 24),
     ]
     results = []
+    if "lib" in which:  # the library's FFD kernels on the same points (4x4x4 lattice = unit cube)
+        import warpdeform as wd
+
+        lat = wd.Lattice(origin, axes, (4, 4, 4))
+        f = wd.FFD(lat, rest, device=d)
+        cp = lat.rest_control_points + offsets
+        cp_dev = wp.array(cp.reshape(-1, 3).astype(np.float32), dtype=wp.vec3, device=d)
+        for name, arg in (("offsets by value", cp), ("device cp", cp_dev)):
+            param = f._offsets_device(arg, host_param=True)
+            f._launch(param, out)
+            sec = time_launch(lambda param=param: f._launch(param, out), d)
+            results.append(("lib-ffd", name, n, sec, 24 * n / sec, 24 * n / sec, 0.0))
     ref = None
     for name, kernel, inputs, actual, *opt in variants:
         block = opt[0] if opt else 256
@@ -621,7 +633,7 @@ def main() -> int:
         print(f"copy bandwidth: {copy_bw / 1e9:.0f} GB/s")
     rows = run_skinning(device, args.n, copy_bw, which) if ({"dqs", "lbs", "lib"} & set(which)) else []
     if "ffd" in which:
-        rows += run_ffd(device, args.n)
+        rows += run_ffd(device, args.n, which)
     print(f"{'kernel':<5} {'variant':<18} {'ms':>8} {'eff GB/s':>9} {'% copy':>7} {'actual GB/s':>11} {'max dev':>9}")
     for group, name, n, sec, eff, actual, err in rows:
         pct = f"{100 * eff / copy_bw:6.1f}%" if copy_bw else "      -"
