@@ -20,8 +20,8 @@ Timed per frame, medians over repeats after a warm-up (which includes Warp's com
   control points per basis product), from the same precomputed lattice coordinates.
 
 On CUDA the script also measures a device-to-device copy (``wp.copy`` of a 256 MiB array) and
-reports the kernel's effective bandwidth, the bytes a point must move once (its precomputed
-``(s, t, u, w)``, 16 B, and its result, 12 B; with normals 24 B more) over the time of one launch
+reports the kernel's effective bandwidth, the bytes a point must move once (its rest position,
+12 B, and its result, 12 B; with normals 24 B more) over the time of one launch
 (20 queued launches per timing), against the copy's (2 x bytes / time). For the cases with device
 control points the whole frame (offsets kernel and deform kernel) is also captured in a CUDA graph
 and replayed: the frame's device time without launch overhead.
@@ -97,11 +97,12 @@ def default_sizes(device, quick: bool) -> list[int]:
 
 
 def bytes_per_point(case: dict) -> int:
-    """Bytes a point must move once: its (s, t, u, w) (16 B) and result (12 B); with normals its
-    rest normal and result too (24 B more)."""
+    """Bytes a point must move once: its rest position (12 B) and result (12 B); with normals its
+    rest normal and result too (24 B more). (The kernels on the CPU and the normals kernels read
+    the precomputed 16-byte (s, t, u, w) instead of the rest position: 4 B more than counted.)"""
     if case.get("bytes"):
         return case["bytes"]
-    return 28 + (24 if case["normals"] else 0)
+    return 24 + (24 if case["normals"] else 0)
 
 
 def run(device=None, *, sizes=None, quick: bool = False, repeats: int | None = None, numpy_max: int = 1_000_000,

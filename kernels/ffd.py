@@ -569,9 +569,11 @@ def ffd_tricubic_power_kernel(
     coords: wp.array(dtype=wp.vec4),
     rest: wp.array(dtype=wp.vec3),
     coeffs: Any,
+    center: wp.vec3,
     origin: wp.vec3,
     axes: wp.mat33,
     axes_inv: wp.mat33,
+    all_inside: int,
     falloff: float,
     # outputs
     points: wp.array(dtype=wp.vec3),
@@ -585,42 +587,55 @@ def ffd_tricubic_power_kernel(
 
     where ``T`` maps the cubic Bernstein basis to powers of ``s - 1/2`` (the host or
     :func:`ffd_power_coefficients_kernel` converts the 64 offsets once per frame). Horner's
-    rule needs 78 vec3 multiply-adds a point against the Bernstein form's 84 plus its basis
-    functions (about 1.4x fewer instructions); centring keeps the float32 error at the
+    rule needs 63 + 15 + 3 vec3 multiply-adds a point against the Bernstein form's 84 plus its basis
+    functions (about 1.5x fewer instructions); centring keeps the float32 error at the
     Bernstein form's (the plain power basis loses two digits to cancellation). A point inside
     the box reads only its 12-byte rest position and writes ``x + disp``; only points outside
     (in float32) read their precomputed ``(s, t, u, w)`` and take the keep / extrapolate /
-    falloff rules of :func:`ffd_tricubic_kernel`.
+    falloff rules of :func:`ffd_tricubic_kernel`. With ``all_inside != 0`` (every point inside
+    by the precomputed coordinates) the inside test is skipped: a point that float32 rounding
+    puts a few ulps outside is evaluated there, continuously.
     """
     i = wp.tid()
     x = rest[i]
-    c = axes_inv * (x - origin)
-    inside = c[0] >= 0.0 and c[0] <= 1.0 and c[1] >= 0.0 and c[1] <= 1.0 and c[2] >= 0.0 and c[2] <= 1.0
+    # centred lattice coordinates (s', t', u') = M^-1 (x - X_c), X_c = X0 + M (1/2, 1/2, 1/2)
+    p = axes_inv * (x - center)
     w = float(1.0)
-    if not inside:
-        q = coords[i]
-        w = q[3]
-        if w == 0.0:
-            points[i] = x
-            return
-        c = wp.vec3(q[0], q[1], q[2])
+    if all_inside == 0:  # uniform: skipped when every point is known to be inside the box
+        h = float(0.5)
+        inside = wp.abs(p[0]) <= h and wp.abs(p[1]) <= h and wp.abs(p[2]) <= h
+        if not inside:
+            q = coords[i]
+            w = q[3]
+            if w == 0.0:
+                points[i] = x
+                return
+            p = wp.vec3(q[0] - h, q[1] - h, q[2] - h)
     # Horner in u, then t, then s; every coefficient index is a compile-time constant (the
     # by-value form then reads them as constant-bank operands, see ffd_tricubic_kernel)
-    s = c[0] - 0.5
-    t = c[1] - 0.5
-    u = c[2] - 0.5
+    s = p[0]
+    t = p[1]
+    u = p[2]
+    # (the leading terms start the chains: 0 * t + Z is not folded by the compiler under IEEE
+    # rules, and those 15 multiply-adds are 7% of the kernel)
     disp = wp.vec3(0.0, 0.0, 0.0)
     for a0 in range(4):
         Y = wp.vec3(0.0, 0.0, 0.0)
         for b0 in range(4):
-            base = (3 - a0) * 16 + (3 - b0) * 4
-            Z = ((coeffs[base + 3] * u + coeffs[base + 2]) * u + coeffs[base + 1]) * u + coeffs[base]
-            Y = Y * t + Z
-        disp = disp * s + Y
+            k = (3 - a0) * 16 + (3 - b0) * 4
+            Z = ((coeffs[k + 3] * u + coeffs[k + 2]) * u + coeffs[k + 1]) * u + coeffs[k]
+            if b0 == 0:  # unrolled: a compile-time choice, no branch
+                Y = Z
+            else:
+                Y = Y * t + Z
+        if a0 == 0:
+            disp = Y
+        else:
+            disp = disp * s + Y
     if w == 1.0:
         points[i] = x + disp
     else:
-        points[i] = band_point(x, origin + axes * c, disp, falloff)
+        points[i] = band_point(x, origin + axes * (p + wp.vec3(0.5, 0.5, 0.5)), disp, falloff)
 
 
 @wp.kernel(enable_backward=False)

@@ -128,6 +128,12 @@ def test_kernel_paths_agree_on_a_tricubic_lattice(device, path, outside):
     if name == "power":  # the rest lattice is the identity map, exactly for points inside
         inside = f.inside
         assert np.array_equal(f.deform(lat.rest_control_points)[inside], pts.astype(np.float32)[inside])
+        assert f._all_inside == 0
+        # only points inside: the kernel skips its inside test
+        g = FFD(lat, pts[inside], outside=outside, falloff=falloff, device=device)
+        g._power = True
+        assert g._all_inside == 1
+        assert_close(g.deform(arg), want[inside], point_tol(cp), f"{path} kernel, all inside")
 
 
 def test_power_basis_reproduces_the_bernstein_polynomial():

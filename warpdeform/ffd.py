@@ -507,6 +507,7 @@ class FFD:
         self._origin32 = wp.vec3(*lattice.origin.astype(np.float32))
         self._axes32 = wp.mat33(*M.astype(np.float32).ravel())
         self._axes_inv32 = wp.mat33(*lattice._matrix_inv.astype(np.float32).ravel())
+        self._center32 = wp.vec3(*(lattice.origin + M @ np.full(3, 0.5)).astype(np.float32))
 
         self._rest = to_warp(rest, wp.vec3, dev, name="points")
         self._coords = wp.empty(n, dtype=wp.vec4, device=dev)
@@ -527,6 +528,8 @@ class FFD:
             device=dev,
         )
         del rest64
+        # every point inside the box (the usual lattice around a mesh): the GPU kernel skips its test
+        self._all_inside = int(bool(lattice.contains(rest).all())) if n else 1
         # per frame the kernels read the control-point displacements P - P^rest (see kernels.ffd)
         self._rest_cp_host = lattice.rest_control_points.reshape(-1, 3)
         self._rest_cp = wp.array(self._rest_cp_host.astype(np.float32), dtype=wp.vec3, device=dev)
@@ -683,7 +686,8 @@ class FFD:
         if normals_in is None and self._power_path():
             param = isinstance(offsets, K.mat64x3)
             kernel = K.FFD_POWER_PARAM if param else K.FFD_POWER_ARRAY
-            args = [self._coords, self._rest, offsets, self._origin32, self._axes32, self._axes_inv32, float(self.falloff)]
+            args = [self._coords, self._rest, offsets, self._center32, self._origin32, self._axes32, self._axes_inv32]
+            args += [self._all_inside, float(self.falloff)]
             outputs = [points]
         elif normals_in is None and self._path == "tricubic":
             param = isinstance(offsets, K.mat64x3)
