@@ -653,8 +653,19 @@ def connect(client: Any = None, *, workers: int | None = None) -> Iterator[Any]:
         with Client(client, timeout="10s") as c:
             yield c
         return
+    # the cores are shared out between the worker processes: each splits its CPU launches over its
+    # share (warpdeform.device.cpu_threads), unless WARPDEFORM_CPU_THREADS says otherwise
+    from .device import cpu_threads
+
+    share = os.environ.get("WARPDEFORM_CPU_THREADS") or str(max(1, cpu_threads() // n))
     # HTTP server on a free loopback port: concurrent batches on one machine do not collide on 8787
-    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address="127.0.0.1:0") as cluster:
+    with LocalCluster(
+        n_workers=n,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address="127.0.0.1:0",
+        env={"WARPDEFORM_CPU_THREADS": share},
+    ) as cluster:
         with Client(cluster) as c:
             yield c
 
