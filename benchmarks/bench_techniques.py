@@ -55,6 +55,21 @@ def dq_apply(real: wp.vec4, dual: wp.vec4, p: wp.vec3) -> wp.vec3:
     return p + 2.0 * wp.cross(rv, wp.cross(rv, p) + real[3] * p) + t
 
 
+@wp.func
+def scale_point(jj: wp.vec4i, ww: wp.vec4, scale_rows: wp.array2d(dtype=wp.vec4), p: wp.vec3) -> wp.vec3:
+    """(sum_j w_j S_j) p: the first phase of two-phase DQS."""
+    s0 = wp.vec4()
+    s1 = wp.vec4()
+    s2 = wp.vec4()
+    for c in range(4):
+        j = jj[c]
+        s0 += ww[c] * scale_rows[j, 0]
+        s1 += ww[c] * scale_rows[j, 1]
+        s2 += ww[c] * scale_rows[j, 2]
+    return wp.vec3(wp.dot(s0, wp.vec4(p[0], p[1], p[2], 0.0)), wp.dot(s1, wp.vec4(p[0], p[1], p[2], 0.0)),
+                   wp.dot(s2, wp.vec4(p[0], p[1], p[2], 0.0)))
+
+
 @wp.kernel(enable_backward=False)
 def dqs_packed(rest: wp.array(dtype=wp.vec3), idx: wp.array(dtype=wp.vec4i), wts: wp.array(dtype=wp.vec4),
                dq: wp.array2d(dtype=wp.vec4), scale_rows: wp.array2d(dtype=wp.vec4), nonrigid: wp.array(dtype=wp.int32),
@@ -85,16 +100,7 @@ def dqs_packed(rest: wp.array(dtype=wp.vec3), idx: wp.array(dtype=wp.vec4i), wts
     inv = 1.0 / wp.length(br)
     p = rest[i]
     if scaled != 0:
-        s0 = wp.vec4()
-        s1 = wp.vec4()
-        s2 = wp.vec4()
-        for c in range(4):
-            j = jj[c]
-            s0 += ww[c] * scale_rows[j, 0]
-            s1 += ww[c] * scale_rows[j, 1]
-            s2 += ww[c] * scale_rows[j, 2]
-        p = wp.vec3(s0[0] * p[0] + s0[1] * p[1] + s0[2] * p[2], s1[0] * p[0] + s1[1] * p[1] + s1[2] * p[2],
-                    s2[0] * p[0] + s2[1] * p[1] + s2[2] * p[2])
+        p = scale_point(jj, ww, scale_rows, p)
     points[i] = dq_apply(br * inv, bd * inv, p)
 
 
@@ -122,16 +128,7 @@ def dqs_sorted(rest: wp.array(dtype=wp.vec3), idx: wp.array(dtype=wp.vec4i), wts
     inv = 1.0 / wp.length(br)
     p = rest[i]
     if scaled != 0:
-        s0 = wp.vec4()
-        s1 = wp.vec4()
-        s2 = wp.vec4()
-        for c in range(4):
-            j = jj[c]
-            s0 += ww[c] * scale_rows[j, 0]
-            s1 += ww[c] * scale_rows[j, 1]
-            s2 += ww[c] * scale_rows[j, 2]
-        p = wp.vec3(s0[0] * p[0] + s0[1] * p[1] + s0[2] * p[2], s1[0] * p[0] + s1[1] * p[1] + s1[2] * p[2],
-                    s2[0] * p[0] + s2[1] * p[1] + s2[2] * p[2])
+        p = scale_point(jj, ww, scale_rows, p)
     points[i] = dq_apply(br * inv, bd * inv, p)
 
 
@@ -158,16 +155,7 @@ def dqs_frameflag(rest: wp.array(dtype=wp.vec3), idx: wp.array(dtype=wp.vec4i), 
     inv = 1.0 / wp.length(br)
     p = rest[i]
     if nonrigid[0] != 0:
-        s0 = wp.vec4()
-        s1 = wp.vec4()
-        s2 = wp.vec4()
-        for c in range(4):
-            j = jj[c]
-            s0 += ww[c] * scale_rows[j, 0]
-            s1 += ww[c] * scale_rows[j, 1]
-            s2 += ww[c] * scale_rows[j, 2]
-        p = wp.vec3(s0[0] * p[0] + s0[1] * p[1] + s0[2] * p[2], s1[0] * p[0] + s1[1] * p[1] + s1[2] * p[2],
-                    s2[0] * p[0] + s2[1] * p[1] + s2[2] * p[2])
+        p = scale_point(jj, ww, scale_rows, p)
     points[i] = dq_apply(br * inv, bd * inv, p)
 
 
@@ -190,16 +178,7 @@ def dqs_branchless(rest: wp.array(dtype=wp.vec3), idx: wp.array(dtype=wp.vec4i),
     inv = 1.0 / wp.length(br)
     p = rest[i]
     if nonrigid[0] != 0:
-        s0 = wp.vec4()
-        s1 = wp.vec4()
-        s2 = wp.vec4()
-        for c in range(4):
-            j = jj[c]
-            s0 += ww[c] * scale_rows[j, 0]
-            s1 += ww[c] * scale_rows[j, 1]
-            s2 += ww[c] * scale_rows[j, 2]
-        p = wp.vec3(s0[0] * p[0] + s0[1] * p[1] + s0[2] * p[2], s1[0] * p[0] + s1[1] * p[1] + s1[2] * p[2],
-                    s2[0] * p[0] + s2[1] * p[1] + s2[2] * p[2])
+        p = scale_point(jj, ww, scale_rows, p)
     points[i] = dq_apply(br * inv, bd * inv, p)
 
 
