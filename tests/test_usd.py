@@ -181,3 +181,27 @@ def test_read_errors(tmp_path):
         UsdGeom.Xform.Define(stage, "/A")
     with pytest.raises(ValueError, match="contains no UsdGeom.Mesh"):
         read_point_cache(tmp_path / "empty.usda")
+
+
+def test_vec3f_array_copies_exactly_and_owns_its_data():
+    """The memcpy fill of a fresh Vt.Vec3fArray equals FromNumpy bit for bit, does not alias the
+    source (changing it afterwards changes nothing) nor earlier arrays, and refuses other layouts."""
+    pytest.importorskip("pxr")
+    from pxr import Vt
+
+    from warpdeform.usd import vec3f_array
+
+    rng = np.random.default_rng(7)
+    x = rng.normal(size=(1001, 3)).astype(np.float32)
+    a = vec3f_array(x)
+    assert isinstance(a, Vt.Vec3fArray) and len(a) == 1001
+    assert np.array_equal(np.asarray(a), np.asarray(Vt.Vec3fArray.FromNumpy(x)))
+    keep = np.asarray(a).copy()
+    x[...] = 0.0
+    b = vec3f_array(x)
+    assert np.array_equal(np.asarray(a), keep) and not np.asarray(b).any()
+    assert len(vec3f_array(np.zeros((0, 3), np.float32))) == 0
+    with pytest.raises(ValueError, match="C-contiguous"):
+        vec3f_array(np.zeros((4, 3)))
+    with pytest.raises(ValueError, match="C-contiguous"):
+        vec3f_array(np.zeros((3, 4), np.float32).T)

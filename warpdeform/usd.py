@@ -166,6 +166,31 @@ def _define_parents(stage: Any, prim_path: str) -> None:
     stage.SetDefaultPrim(stage.GetPrimAtPath(root) if stage.GetPrimAtPath(root) else stage.GetPrimAtPath(sdf_path))
 
 
+def vec3f_array(x: np.ndarray) -> Any:
+    """A ``Vt.Vec3fArray`` holding the contiguous float32 ``(n, 3)`` array ``x``, copied at memcpy speed.
+
+    ``Vt.Vec3fArray.FromNumpy`` converts element by element: 1.33 ms for 104k points against
+    0.09 ms for a numpy copy (2-core x86_64, usd-core 26.11), a third of a frame's export time. A
+    freshly allocated ``Vt.Vec3fArray(n)`` owns its storage alone and exposes it through the
+    buffer protocol (read-only); this fills that storage with one ``memmove`` (which also releases
+    the GIL) before the array is shared with anything. Falls back to ``FromNumpy`` if the exposed
+    buffer is not the expected contiguous ``(n, 3)`` float32 block.
+    """
+    import ctypes
+
+    from pxr import Vt
+
+    n = len(x)
+    if x.dtype != np.float32 or x.shape != (n, 3) or not x.flags.c_contiguous:
+        raise ValueError(f"vec3f_array needs a C-contiguous (n, 3) float32 array, got {x.dtype} {x.shape}")
+    out = Vt.Vec3fArray(n)
+    view = np.asarray(out)
+    if n == 0 or view.dtype != np.float32 or view.shape != (n, 3) or not view.flags.c_contiguous:
+        return Vt.Vec3fArray.FromNumpy(x)
+    ctypes.memmove(view.ctypes.data, x.ctypes.data, x.nbytes)
+    return out
+
+
 class PointCacheWriter:
     """Stream frames of a deforming mesh into a USD file as time samples.
 
@@ -293,12 +318,12 @@ class PointCacheWriter:
         elif (normals is not None) != self._has_normals:
             raise ValueError("normals must be given for every frame or for none")
         time = self._start + self.frame_count
-        vt_points = Vt.Vec3fArray.FromNumpy(pts)
+        vt_points = vec3f_array(pts)
         self._points_attr.Set(vt_points, time)
         self._extent_attr.Set(UsdGeom.PointBased.ComputeExtent(vt_points), time)
         if normals is not None:
             nrm = self._as_points("normals", normals)
-            self._normals_attr.Set(Vt.Vec3fArray.FromNumpy(nrm), time)
+            self._normals_attr.Set(vec3f_array(nrm), time)
         self.frame_count += 1
         self._unsaved_bytes += pts.nbytes * (2 if normals is not None else 1)
         if self._is_crate and self._due_for_save():
