@@ -31,6 +31,7 @@ _LAZY = {
     "skin": "skinning",
     "normalize_weights": "skinning",
     "limit_influences": "skinning",
+    "quantize_weights": "skinning",
     "Skeleton": "skeleton",
     "Animation": "skeleton",
     # meshless dynamics
