@@ -317,7 +317,8 @@ class Skinning:
     def __repr__(self) -> str:
         return (
             f"Skinning(vertex_count={self.vertex_count}, influence_count={self.influence_count}, "
-            f"method={self.method!r}, normals={self.has_normals}, device={self.device.alias!r})"
+            f"method={self.method!r}, normals={self.has_normals}, "
+            f"{'compressed=True, ' if self.compressed else ''}device={self.device.alias!r})"
         )
 
     # -------------------------------------------------------------------------------- buffers
