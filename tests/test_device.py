@@ -132,3 +132,31 @@ def test_cpu_thread_settings(monkeypatch):
         D.cpu_threads()
     with pytest.raises(ValueError, match="count"):
         D.set_cpu_threads(0)
+
+
+def test_cpu_graph_capture_records_the_unsplit_launch(small_chunks):
+    """While a CPU graph is being captured the split launch runs as one (the pool threads'
+    launches would not be captured); the replay then follows the new transforms."""
+    import warpdeform as wd
+
+    rng = np.random.default_rng(13)
+    n = 500
+    pts = rng.normal(size=(n, 3))
+    idx = rng.integers(0, 4, (n, 4))
+    w = rng.random((n, 4))
+    w /= w.sum(axis=1, keepdims=True)
+    s = wd.Skinning(pts, idx, w, device="cpu", joint_count=4)
+    M = np.tile(np.eye(4), (4, 1, 1))
+    M[:, :3, 3] = rng.normal(size=(4, 3))
+    M_dev = wp.array(M.astype(np.float32), dtype=wp.mat44, device="cpu")
+    out = wp.zeros(n, dtype=wp.vec3, device="cpu")
+    s.deform(M_dev, out=out)
+    assert s._launches("lbs", M_dev, out, None)[-1].__self__.threads == 3
+    with wp.ScopedCapture(device="cpu") as capture:
+        s.deform(M_dev, out=out)
+    out.zero_()
+    M[:, :3, 3] += 1.0
+    M_dev.assign(M.astype(np.float32))
+    wp.capture_launch(capture.graph)
+    want = wd.skin(pts, idx, w, M, device="cpu")
+    np.testing.assert_allclose(out.numpy(), want, atol=1e-5)
