@@ -231,6 +231,13 @@ def blend_rows(i: int, joint_indices: Any, joint_weights: Any, rows: wp.array2d(
 
 
 @wp.func
+def apply_rows(r0: wp.vec4, r1: wp.vec4, r2: wp.vec4, p: wp.vec3) -> wp.vec3:
+    """The 3x4 with rows ``r0, r1, r2`` applied to the point ``p``: ``[r . (p, 1)]``."""
+    ph = wp.vec4(p[0], p[1], p[2], 1.0)
+    return wp.vec3(wp.dot(r0, ph), wp.dot(r1, ph), wp.dot(r2, ph))
+
+
+@wp.func
 def blend_scale(i: int, joint_indices: Any, joint_weights: Any, scale_rows: wp.array2d(dtype=wp.vec4)) -> wp.mat33:
     """Linear blend ``sum_j w_ij S_j`` of the joints' scale/shear factors (phase one of DQS)."""
     s0, s1, s2 = blend_rows(i, joint_indices, joint_weights, scale_rows)
@@ -283,9 +290,7 @@ def lbs_kernel(
     """p'_i = (sum_j w_ij M_j) [p_i, 1], blending the 3x4 rows of the influencing joints."""
     i = wp.tid()
     r0, r1, r2 = blend_rows(i, joint_indices, joint_weights, rows)
-    p = rest[i]
-    ph = wp.vec4(p[0], p[1], p[2], 1.0)
-    points[i] = wp.vec3(wp.dot(r0, ph), wp.dot(r1, ph), wp.dot(r2, ph))
+    points[i] = apply_rows(r0, r1, r2, rest[i])
 
 
 @wp.kernel(enable_backward=False)
@@ -303,9 +308,7 @@ def lbs_normals_kernel(
     renormalized (a zero result stays zero)."""
     i = wp.tid()
     r0, r1, r2 = blend_rows(i, joint_indices, joint_weights, rows)
-    p = rest[i]
-    ph = wp.vec4(p[0], p[1], p[2], 1.0)
-    points[i] = wp.vec3(wp.dot(r0, ph), wp.dot(r1, ph), wp.dot(r2, ph))
+    points[i] = apply_rows(r0, r1, r2, rest[i])
     C = cofactor3(wp.vec3(r0[0], r0[1], r0[2]), wp.vec3(r1[0], r1[1], r1[2]), wp.vec3(r2[0], r2[1], r2[2]))
     normals[i] = wp.normalize(C * rest_normals[i])
 

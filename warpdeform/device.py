@@ -7,6 +7,7 @@ accepted as input and, through ``out=``, as output, so data can stay on the devi
 
 from __future__ import annotations
 
+import itertools
 import os
 from typing import Any
 
@@ -270,8 +271,6 @@ class RecordedLaunch:
         if not self._chunks or self.device.is_capturing:
             self._whole.launch()
             return
-        import itertools
-
         counter = itertools.count()
         pool = _thread_pool(self._threads - 1)
         futures = [pool.submit(self._drain, counter) for _ in range(self._threads - 1)]
