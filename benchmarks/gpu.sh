@@ -37,6 +37,22 @@ for name in "$@"; do
       timeout 300 python3 benchmarks/bench_skinning.py --device cuda:0 --joint-order random --baseline-max 100000 2>&1 | tee "$out/skinning-random.txt" ;;
     skinning)
       timeout 400 python3 benchmarks/bench_skinning.py --device cuda:0 --baseline-max 1000000 2>&1 | tee "$out/skinning.txt" ;;
+    arap-aa)  # plain against Anderson on the armadillo edit, each device backend (.gpu/aa_cuda.py, carried)
+      timeout 90 python3 .gpu/aa_cuda.py cuda:0 2>&1 | tee "$out/arap-aa.txt" ;;
+    targets-space)  # the cage target (1M points, 1k cage) and FFD's 10M / device control points
+      timeout 200 python3 benchmarks/bench_cage.py --device cuda:0 --sizes 1000000 --cages 4,13 --methods mvc,green \
+        --repeats 3 2>&1 | tee "$out/cage.txt"
+      timeout 150 python3 benchmarks/bench_ffd.py --device cuda:0 --sizes 1000000,10000000 --numpy-max 1000000 \
+        2>&1 | tee "$out/ffd.txt" ;;
+    targets-decompose)  # SSDR 100k x 100 frames x 30 bones; numpy only at 10k
+      timeout 240 python3 benchmarks/bench_decompose.py --device cuda:0 --sizes 10000,100000 --repeats 2 \
+        --baseline-limit 10000 2>&1 | tee "$out/decompose.txt" ;;
+    targets-dynamics)
+      timeout 200 python3 benchmarks/bench_shape_matching.py --device cuda:0 --modes linear,quadratic --repeats 3 \
+        --numpy-max 0 2>&1 | tee "$out/shape_matching.txt" ;;
+    targets-skinning)
+      timeout 200 python3 benchmarks/bench_skinning.py --device cuda:0 --sizes 10000000 --baseline-max 0 \
+        2>&1 | tee "$out/skinning.txt" ;;
     *)
       timeout 400 python3 "benchmarks/bench_$name.py" --device cuda:0 2>&1 | tee "$out/$name.txt" ;;
   esac
