@@ -792,3 +792,16 @@ def test_dragging_every_frame_allocates_nothing_and_moves_the_particles(device, 
     assert flags[drag].tolist() == [1, 1, 1] and flags.sum() == 3
     model.release()
     assert model.kinematic.numpy().sum() == 0
+
+
+def test_mode_is_fixed_at_construction():
+    """The mode selects the precomputed moments and kernels: changing it afterwards is refused, not
+    silently ignored, and the model keeps stepping in its own mode."""
+    pts = np.random.default_rng(3).random((20, 3))
+    model = wd.ShapeMatching(pts, mode="linear", device="cpu")
+    with pytest.raises(AttributeError, match="mode is fixed at construction.*mode='quadratic'"):
+        model.mode = "quadratic"
+    assert model.mode == "linear"
+    state = model.state()
+    model.step(state, state, 1.0 / 240.0)
+    assert np.isfinite(state.positions.numpy()).all()

@@ -247,7 +247,7 @@ class ShapeMatching:
                     f"but masses[{int(tiny[0])}] = {m[tiny[0]]}"
                 )
         self.masses = m
-        self.mode = V.choice("mode", mode, MODES)
+        self._mode = V.choice("mode", mode, MODES)
         self.alpha = alpha
         self.beta = beta
         self.gravity = gravity
@@ -376,6 +376,19 @@ class ShapeMatching:
     def membership_count(self) -> int:
         """Total number of (cluster, particle) memberships: the work of one step."""
         return len(self.clusters.members)
+
+    @property
+    def mode(self) -> str:
+        """``"rigid"``, ``"linear"`` or ``"quadratic"``: fixed at construction (it selects the
+        precomputed moments and the kernels), so setting it raises; build a new model instead."""
+        return self._mode
+
+    @mode.setter
+    def mode(self, value) -> None:
+        raise AttributeError(
+            f"ShapeMatching.mode is fixed at construction (it is {self._mode!r}); "
+            f"build a new model with mode={value!r} instead"
+        )
 
     def __repr__(self) -> str:
         return (
