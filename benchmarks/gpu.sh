@@ -23,7 +23,7 @@ for name in "$@"; do
     run-quick)
       timeout 300 python3 benchmarks/run.py --device cuda:0 --quick --out-dir "$out" --no-results-md 2>&1 | tee "$out/run-quick.txt" ;;
     tests2)  # the second half's CUDA tests (operators, solves, surface, cages, skinning data)
-      timeout 240 python3 -m pytest -q -k cuda tests/test_operators.py tests/test_geodesic.py tests/test_linalg.py \
+      timeout 200 python3 -m pytest -q -k cuda tests/test_operators.py tests/test_geodesic.py tests/test_linalg.py \
         tests/test_arap.py tests/test_laplacian_editing.py tests/test_fairing.py tests/test_delta_mush.py \
         tests/test_eigen_deformation.py tests/test_cage.py tests/test_decomposition.py tests/test_bone_heat.py \
         2>&1 | tee "$out/tests2.txt" ;;
@@ -39,13 +39,17 @@ for name in "$@"; do
       timeout 400 python3 benchmarks/bench_skinning.py --device cuda:0 --baseline-max 1000000 2>&1 | tee "$out/skinning.txt" ;;
     arap-aa)  # plain against Anderson on the armadillo edit, each device backend (.gpu/aa_cuda.py, carried)
       timeout 90 python3 .gpu/aa_cuda.py cuda:0 2>&1 | tee "$out/arap-aa.txt" ;;
-    targets-space)  # the cage target (1M points, 1k cage) and FFD's 10M / device control points
-      timeout 200 python3 benchmarks/bench_cage.py --device cuda:0 --sizes 1000000 --cages 4,13 --methods mvc,green \
-        --repeats 3 2>&1 | tee "$out/cage.txt"
+    targets-cage)  # 1M points with a 1k-vertex cage: coordinates and the frame
+      timeout 150 python3 benchmarks/bench_cage.py --device cuda:0 --sizes 1000000 --cages 13 --methods mvc,green \
+        --repeats 3 2>&1 | tee "$out/cage.txt" ;;
+    targets-ffd)  # FFD at 1M / 10M points, host and device control points
       timeout 150 python3 benchmarks/bench_ffd.py --device cuda:0 --sizes 1000000,10000000 --numpy-max 1000000 \
         2>&1 | tee "$out/ffd.txt" ;;
+    targets-arap)  # the 100k-vertex iteration (Igea, 134k), each backend
+      timeout 150 python3 benchmarks/bench_arap.py --device cuda:0 --cases igea --backends scipy,cholespy,warp \
+        --repeats 3 2>&1 | tee "$out/arap.txt" ;;
     targets-decompose)  # SSDR 100k x 100 frames x 30 bones; numpy only at 10k
-      timeout 240 python3 benchmarks/bench_decompose.py --device cuda:0 --sizes 10000,100000 --repeats 2 \
+      timeout 180 python3 benchmarks/bench_decompose.py --device cuda:0 --sizes 10000,100000 --repeats 2 \
         --baseline-limit 10000 2>&1 | tee "$out/decompose.txt" ;;
     targets-dynamics)
       timeout 200 python3 benchmarks/bench_shape_matching.py --device cuda:0 --modes linear,quadratic --repeats 3 \
@@ -53,6 +57,8 @@ for name in "$@"; do
     targets-skinning)
       timeout 200 python3 benchmarks/bench_skinning.py --device cuda:0 --sizes 10000000 --baseline-max 0 \
         2>&1 | tee "$out/skinning.txt" ;;
+    eigen)  # Table 1 on the device (the first run fills the eigenbasis cache: cold eigensolves)
+      timeout 200 python3 benchmarks/bench_eigen.py --device cuda:0 --repeats 5 2>&1 | tee "$out/eigen.txt" ;;
     *)
       timeout 400 python3 "benchmarks/bench_$name.py" --device cuda:0 2>&1 | tee "$out/$name.txt" ;;
   esac
