@@ -390,6 +390,11 @@ class CholespyCholesky(Factorization):
             return x
         import warp as wp
 
+        if b.ndim == 1 or b.shape[1] <= self.MAX_CUDA_COLUMNS:  # already cholespy's (n, k) layout
+            b_cols = wp.array(b, dtype=wp.float64, device=self.device)
+            x_cols = wp.empty_like(b_cols)
+            self._cholespy_solve(b_cols, x_cols)
+            return x_cols.numpy()
         b_rows = wp.array(np.ascontiguousarray(b.T), dtype=wp.float64, device=self.device)
         x_rows = wp.empty_like(b_rows)
         self._solve_rows(b_rows, x_rows)
