@@ -308,28 +308,6 @@ def part_volumetric(args, path: Path) -> list[str]:
 
 
 # ============================================================================ 4. silhouette sketching
-def look_at(eye, target, up=(0.0, 1.0, 0.0)) -> np.ndarray:
-    eye = np.asarray(eye, float)
-    f = np.asarray(target, float) - eye
-    f /= np.linalg.norm(f)
-    r = np.cross(f, up)
-    r /= np.linalg.norm(r)
-    u = np.cross(r, f)
-    M = np.eye(4)
-    M[0, :3], M[1, :3], M[2, :3] = r, u, -f
-    M[:3, 3] = -M[:3, :3] @ eye
-    return M
-
-
-def perspective(fovy: float, aspect: float, near: float = 0.1, far: float = 100.0) -> np.ndarray:
-    f = 1.0 / np.tan(fovy / 2.0)
-    P = np.zeros((4, 4))
-    P[0, 0], P[1, 1] = f / aspect, f
-    P[2, 2], P[2, 3] = (far + near) / (near - far), 2.0 * far * near / (near - far)
-    P[3, 2] = -1.0
-    return P
-
-
 def part_sketch(args, path: Path) -> list[str]:
     spot = assets_dir() / "meshes" / "keenan-crane" / "spot_triangulated.obj"
     if spot.is_file():
@@ -343,11 +321,7 @@ def part_sketch(args, path: Path) -> list[str]:
         mesh, name = wd.Mesh(tm.vertices, tm.faces), "sphere"
         roi = np.flatnonzero(mesh.vertices[:, 1] > 0.4)
     centre = mesh.vertices.mean(axis=0)
-    camera = Camera(
-        look_at(centre + [4.0 * mesh.diagonal / 2.5, 0.0, 0.0], centre),
-        perspective(np.radians(35), 4 / 3),
-        (800, 600),
-    )
+    camera = Camera.look_at(centre + [4.0 * mesh.diagonal / 2.5, 0.0, 0.0], centre, (800, 600), fov=35.0)
     sketch = SilhouetteSketch(mesh, roi, camera, device=args.device)
     print(
         f"silhouette sketching: {name}, ROI of {len(roi)} vertices, silhouette chain of {len(sketch.silhouette)} vertices"

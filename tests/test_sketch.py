@@ -234,3 +234,35 @@ def test_strokes_reuse_the_factorization(scene, monkeypatch):
     monkeypatch.setattr(scipy.sparse.linalg, "splu", refactorize)
     for d in (4.0, 8.0):
         sketch.solve(sketch.silhouette_pixels + [d, 0.0])
+
+
+def test_camera_look_at_matches_the_reference_matrices():
+    """Camera.look_at builds the same view and projection as the test's own look_at / perspective /
+    orthographic, and the point it looks at lands in the image centre."""
+    eye, target = [1.0, 2.0, 6.0], [0.0, 0.5, 0.0]
+    cam = Camera.look_at(eye, target, SIZE, fov=50.0, near=0.2, far=50.0)
+    np.testing.assert_allclose(cam.view, look_at(eye, target), atol=1e-12)
+    np.testing.assert_allclose(cam.projection, perspective(np.radians(50), 4 / 3, 0.2, 50.0), atol=1e-12)
+    px, depth = cam.project(np.array([target]))
+    np.testing.assert_allclose(px[0], [400.0, 300.0], atol=1e-9)
+    np.testing.assert_allclose(depth[0], np.linalg.norm(np.subtract(target, eye)), rtol=1e-12)
+    ortho = Camera.look_at(eye, target, SIZE, half_height=1.5)
+    assert ortho.orthographic and not cam.orthographic
+    np.testing.assert_allclose(ortho.projection, orthographic(1.5, 4 / 3), atol=1e-12)
+
+
+def test_camera_look_at_bad_input():
+    with pytest.raises(ValueError, match="eye and target must differ"):
+        Camera.look_at([1.0, 0.0, 0.0], [1.0, 0.0, 0.0], SIZE)
+    with pytest.raises(ValueError, match="up .* must not be parallel to the view direction"):
+        Camera.look_at([0.0, 5.0, 0.0], [0.0, 0.0, 0.0], SIZE)
+    with pytest.raises(ValueError, match=r"fov must be a vertical field of view in degrees in \(0, 180\)"):
+        Camera.look_at([0.0, 0.0, 5.0], [0.0, 0.0, 0.0], SIZE, fov=180.0)
+    with pytest.raises(ValueError, match="near and far must satisfy 0 < near < far"):
+        Camera.look_at([0.0, 0.0, 5.0], [0.0, 0.0, 0.0], SIZE, near=2.0, far=1.0)
+    with pytest.raises(ValueError, match="half_height must be positive"):
+        Camera.look_at([0.0, 0.0, 5.0], [0.0, 0.0, 0.0], SIZE, half_height=0.0)
+    with pytest.raises(ValueError, match="eye contains a non-finite value"):
+        Camera.look_at([np.nan, 0.0, 5.0], [0.0, 0.0, 0.0], SIZE)
+    with pytest.raises(ValueError, match="image_size must be two positive pixel counts"):
+        Camera.look_at([0.0, 0.0, 5.0], [0.0, 0.0, 0.0], (0, 600))

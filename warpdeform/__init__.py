@@ -64,6 +64,7 @@ __all__, __getattr__, __dir__ = lazy_exports(
         "triangulate_polygon": "surface.arap2d",
         "RotationInvariantCoordinates": "surface.rotation_invariant",
         "VolumetricGraphLaplacian": "surface.volumetric_graph",
+        "Camera": "surface.sketch",
         "SilhouetteSketch": "surface.sketch",
         "silhouette_edit": "surface.sketch",
         "DeltaMush": "surface.delta_mush",

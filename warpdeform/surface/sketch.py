@@ -81,6 +81,68 @@ class Camera:
         self.forward = f / np.linalg.norm(f)
 
     @classmethod
+    def look_at(
+        cls,
+        eye: Any,
+        target: Any,
+        image_size: Any,
+        *,
+        up: Any = (0.0, 1.0, 0.0),
+        fov: float = 40.0,
+        half_height: float | None = None,
+        near: float = 0.1,
+        far: float = 100.0,
+    ) -> Camera:
+        """A camera at ``eye`` looking at ``target``, ``up`` pointing up in the image.
+
+        The view is ``[r u -f | -R eye]`` with ``f`` the unit direction to the target,
+        ``r = f x up / |f x up|`` and ``u = r x f``. The projection is OpenGL's: perspective with
+        vertical field of view ``fov`` (degrees), ``[[c/a, 0, 0, 0], [0, c, 0, 0], [0, 0, (F + N)/(N - F),
+        2 F N/(N - F)], [0, 0, -1, 0]]`` with ``c = 1 / tan(fov / 2)`` and ``a`` the image's
+        width over height; with ``half_height`` set, orthographic instead, showing
+        ``[-half_height, half_height]`` vertically about the view axis.
+
+        Raises:
+            ValueError: ``eye`` equal to ``target``, ``up`` parallel to the view direction,
+                ``fov`` outside (0, 180), a non-positive ``half_height``, or not ``0 < near < far``.
+        """
+        eye = V.float_array("eye", eye, (3,))
+        target = V.float_array("target", target, (3,))
+        up = V.float_array("up", up, (3,))
+        size = V.float_array("image_size", image_size, (2,))
+        f = target - eye
+        if np.linalg.norm(f) == 0.0:
+            raise ValueError(f"eye and target must differ, both are {eye.tolist()}")
+        f = f / np.linalg.norm(f)
+        r = np.cross(f, up)
+        if np.linalg.norm(r) <= 1e-9 * max(np.linalg.norm(up), 1e-300):
+            raise ValueError(f"up {up.tolist()} must not be parallel to the view direction {f.tolist()}")
+        r = r / np.linalg.norm(r)
+        u = np.cross(r, f)
+        view = np.eye(4)
+        view[0, :3], view[1, :3], view[2, :3] = r, u, -f
+        view[:3, 3] = -view[:3, :3] @ eye
+        near, far = V.real("near", near), V.real("far", far)
+        if not 0.0 < near < far:
+            raise ValueError(f"near and far must satisfy 0 < near < far, got near={near}, far={far}")
+        aspect = size[0] / size[1] if np.all(size > 0) else 1.0  # the constructor refuses bad sizes
+        P = np.zeros((4, 4))
+        if half_height is None:
+            fov = V.real("fov", fov)
+            if not 0.0 < fov < 180.0:
+                raise ValueError(f"fov must be a vertical field of view in degrees in (0, 180), got {fov}")
+            c = 1.0 / np.tan(np.radians(fov) / 2.0)
+            P[0, 0], P[1, 1] = c / aspect, c
+            P[2, 2], P[2, 3] = (far + near) / (near - far), 2.0 * far * near / (near - far)
+            P[3, 2] = -1.0
+        else:
+            h = V.positive_float("half_height", half_height)
+            P[0, 0], P[1, 1] = 1.0 / (h * aspect), 1.0 / h
+            P[2, 2], P[2, 3] = -2.0 / (far - near), -(far + near) / (far - near)
+            P[3, 3] = 1.0
+        return cls(view, P, size)
+
+    @classmethod
     def from_usd(cls, camera: Any, image_size: Any, time: Any = None) -> Camera:
         """The camera of a ``UsdGeom.Camera`` prim (or a ``Usd.Prim`` of one) at ``time`` (default:
         the default time code): USD's row-vector view and projection matrices, transposed."""
