@@ -9,7 +9,8 @@ import pytest
 import reference.arap as ref
 import warp as wp
 from conftest import ASSETS
-from warpdeform.kernels.surface.arap import newton_polar_rotation
+from warpdeform.kernels.math import polar_rotation
+from warpdeform.kernels.surface.arap import cell_rotation
 
 from warpdeform.geometry.mesh import Mesh
 from warpdeform.surface.arap import ARAP, MAX_ITERATIONS, arap_deform
@@ -415,12 +416,17 @@ def test_bad_positions_and_options():
 
 # ------------------------------------------------------------------------------- kernels
 @wp.kernel(enable_backward=False)
-def _fit_kernel(A: wp.array(dtype=wp.mat33), R: wp.array(dtype=wp.mat33)):
+def _fit_kernel(A: wp.array(dtype=wp.mat33), scaled: int, R: wp.array(dtype=wp.mat33)):
     i = wp.tid()
-    R[i] = newton_polar_rotation(A[i])
+    if scaled != 0:
+        R[i] = polar_rotation(A[i])
+    else:
+        R[i] = cell_rotation(A[i])
 
 
-def test_rotation_fit_on_flat_reflected_and_scaled_cells(device):
+@pytest.mark.parametrize("scaled", [0, 1], ids=["cell_rotation", "polar_rotation"])
+def test_rotation_fit_on_flat_reflected_and_scaled_cells(device, scaled):
+    # both Newton variants (plain steps for ARAP cells, Frobenius-scaled for clusters and frames)
     # argmax tr(R^T A) over SO(3): U diag(1, 1, det(U V^T)) V^T (numpy SVD, float64)
     rng = np.random.default_rng(4)
     Rs = random_rotations(rng, 6 * 50)
@@ -435,7 +441,7 @@ def test_rotation_fit_on_flat_reflected_and_scaled_cells(device):
     want = np.array([ref.closest_rotation(a) if np.any(a) else np.eye(3) for a in A])
     a = wp.array(A.astype(np.float32), dtype=wp.mat33, device=device)
     r = wp.empty(len(A), dtype=wp.mat33, device=device)
-    wp.launch(_fit_kernel, dim=len(A), inputs=[a], outputs=[r], device=device)
+    wp.launch(_fit_kernel, dim=len(A), inputs=[a, scaled], outputs=[r], device=device)
     got = r.numpy()
     assert np.abs(got - want).max() < 1e-5, report("rotations", got, want)
 

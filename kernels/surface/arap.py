@@ -20,60 +20,12 @@ contiguous chunks that each see their own slice of every per-element array from 
 
 import warp as wp
 
-from ..math import max_abs_entry, polar_rotation
+from ..math import newton_polar_rotation
 
-NEWTON_ITERATIONS = 12
-"""Most Newton steps of :func:`newton_polar_rotation` (3 to 5 are typical)."""
-
-
-@wp.func
-def cofactor(X: wp.mat33) -> wp.mat33:
-    """``cof(X) = det(X) X^-T``: its columns are the cross products of ``X``'s columns (finite for
-    singular ``X``). With ``X = U diag(s) V^T`` (``U``, ``V`` rotations), ``cof(X) = U diag(s1 s2,
-    s0 s2, s0 s1) V^T``: the same singular vectors."""
-    c0 = wp.vec3(X[0, 0], X[1, 0], X[2, 0])
-    c1 = wp.vec3(X[0, 1], X[1, 1], X[2, 1])
-    c2 = wp.vec3(X[0, 2], X[1, 2], X[2, 2])
-    r0 = wp.cross(c1, c2)
-    r1 = wp.cross(c2, c0)
-    r2 = wp.cross(c0, c1)
-    return wp.mat33(r0[0], r1[0], r2[0], r0[1], r1[1], r2[1], r0[2], r1[2], r2[2])
-
-
-@wp.func
-def newton_polar_rotation(A: wp.mat33) -> wp.mat33:
-    """Rotation ``R`` maximizing ``tr(R^T A)`` (the closest proper rotation: ``U V^T`` for the SVD
-    ``A = U diag(s) V^T`` with ``det U = det V = 1`` and the sign of ``det A`` on ``s2``).
-
-    ``A`` is scaled by its largest entry (``s0`` is then between 1 and 3), then replaced by
-    ``X = A + cof(A)``, whose singular vectors are ``A``'s and whose singular values
-    ``(s0 + s1 s2, s1 + s0 s2, s2 + s0 s1)`` are all positive when ``|s2| < s1 / s0``: flat
-    cells (``s2 = 0``, the covariance of a planar one-ring) and mild reflections (``s2 < 0``) get a
-    well-conditioned matrix with the same answer, and the spread of the singular values shrinks.
-    ``X`` is scaled to singular values of root-mean-square 1, and Newton's iteration
-    ``X <- (X + X^-T) / 2`` (``X^-T = cof(X) / det X``) runs until its step is below 1e-3 in
-    Frobenius norm (it converges quadratically: the error after that step is about half its
-    square, ~5e-7, float32 round-off). When ``det X <= 1e-6`` (an inverted cell whose two smallest
-    singular values are close: the rotation is ill-determined) the SVD route of ``polar_rotation``
-    is taken.
-    """
-    s = max_abs_entry(A)
-    if s == 0.0:
-        return wp.identity(n=3, dtype=float)
-    X = A * (1.0 / s)
-    X = X + cofactor(X)
-    det = wp.determinant(X)
-    if det <= 1.0e-6:
-        return polar_rotation(A)
-    X = X * wp.sqrt(3.0 / wp.ddot(X, X))  # singular values of root-mean-square 1
-    for _it in range(NEWTON_ITERATIONS):
-        C = cofactor(X)
-        h = 0.5 / (C[0, 0] * X[0, 0] + C[1, 0] * X[1, 0] + C[2, 0] * X[2, 0])  # 1 / (2 det X)
-        D = C * h - 0.5 * X
-        X = X + D
-        if wp.ddot(D, D) < 1.0e-6:
-            break
-    return X
+cell_rotation = newton_polar_rotation(False, 1.0e-6)
+"""The cell rotation: plain Newton steps (a one-ring's covariance is close to a rotation times a
+near-isotropic stretch: scaling would cost more than it saves) stopped once a step is below 1e-3
+in Frobenius norm (the error after it is about half its square, ~5e-7, float32 round-off)."""
 
 
 @wp.kernel(enable_backward=False)
@@ -91,7 +43,7 @@ def arap_local_step_kernel(
 ):
     """Per cell k: ``A_k = sum w e'_ab e_ab^T`` (the transpose of Sorkine & Alexa's covariance
     ``S_k = sum w e_ab e'_ab^T``, so ``R_k = V U^T`` for ``S_k = U Sigma V^T`` is the polar factor
-    of ``A_k``), ``R_k`` from :func:`newton_polar_rotation`, and the cell energy
+    of ``A_k``), ``R_k`` from :func:`cell_rotation`, and the cell energy
     ``E_k = sum w ||e'_ab - R_k e_ab||^2`` from a second pass over the cell's edges."""
     k = wp.tid()
     lo = cell_start[k]
@@ -99,7 +51,7 @@ def arap_local_step_kernel(
     A = wp.mat33(0.0)
     for r in range(lo, hi):
         A += edge_weight[r] * wp.outer(points[edge_a[r]] - points[edge_b[r]], edge_rest[r])
-    R = newton_polar_rotation(A)
+    R = cell_rotation(A)
     e = wp.float32(0.0)
     for r in range(lo, hi):
         d = points[edge_a[r]] - points[edge_b[r]] - R * edge_rest[r]
