@@ -57,6 +57,9 @@ for name in "$@"; do
     targets-skinning)
       timeout 200 python3 benchmarks/bench_skinning.py --device cuda:0 --sizes 10000000 --baseline-max 0 \
         2>&1 | tee "$out/skinning.txt" ;;
+    probes)  # FFD's device-control-point path with 8 points a thread; shape matching's kernels by mode
+      timeout 90 python3 benchmarks/probe_ffd_blocks.py --device cuda:0 2>&1 | tee "$out/probe_ffd.txt"
+      timeout 120 python3 benchmarks/probe_shape_matching_kernels.py --device cuda:0 2>&1 | tee "$out/probe_sm.txt" ;;
     eigen)  # Table 1 on the device (the first run fills the eigenbasis cache: cold eigensolves)
       timeout 200 python3 benchmarks/bench_eigen.py --device cuda:0 --repeats 5 2>&1 | tee "$out/eigen.txt" ;;
     *)

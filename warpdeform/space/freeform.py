@@ -586,6 +586,8 @@ class FFD:
         self._normals_out: Any = None
         self._coords_host: np.ndarray | None = None  # read back on the first fit
         self._outside_blocks: Any = None  # CPU power form: the points it redoes (see _launch_blocks)
+        # the 8-points-a-thread kernels on CUDA too (benchmarks/probe_ffd_blocks.py measures it)
+        self._blocks_on_device = False
         self._rest_host = rest
 
     # ------------------------------------------------------------------ precomputed data
@@ -746,7 +748,7 @@ class FFD:
             args = [self._coords, self._rest, offsets, self._center32, self._origin32]
             args += [self._axes32, self._axes_inv32, self._all_inside, float(self.falloff)]
             outputs = [points]
-            if self.device.is_cpu and points.is_contiguous:
+            if (self.device.is_cpu or self._blocks_on_device) and points.is_contiguous:
                 self._launch_blocks(kernel, args, points, param, offsets)
                 return
         elif normals_in is None:

@@ -1,0 +1,65 @@
+"""FFD 4x4x4 on CUDA: the one-point power-form kernel against the 8-points-a-thread block kernels
+(the CPU path) forced on the GPU, with the control points from the host (the 64 coefficients by
+value: constant bank) and from the device (a ``wp.array``: global loads, the graph-capturable path).
+
+    python benchmarks/probe_ffd_blocks.py [--device cuda:0] [--sizes 1000000,10000000]
+
+The question it answers: on the device path every point loads the 192 coefficient floats; a thread
+that evaluates 8 points loads them once for 8. Printed per case: ms a frame (20 queued frames, median
+of 5 batches), effective bandwidth (24 bytes a point) and its share of a device copy, and the largest
+deviation from the one-point kernel with host control points.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from _common import batch_time, copy_bandwidth  # noqa: E402
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--device", default="cuda:0")
+    ap.add_argument("--sizes", default="1000000,10000000")
+    args = ap.parse_args(argv)
+    import warp as wp
+
+    import warpdeform as wd
+
+    wp.init()
+    dev = wp.get_device(args.device)
+    copy = copy_bandwidth(dev)
+    print(f"device {dev.name}: copy {copy / 1e9:,.0f} GB/s")
+    rng = np.random.default_rng(0)
+    sync = lambda: wp.synchronize_device(dev)  # noqa: E731
+    for n in (int(s) for s in args.sizes.split(",")):
+        lattice = wd.Lattice(np.zeros(3), np.diag([2.0, 2.0, 2.0]), (4, 4, 4))
+        ffd = wd.FFD(lattice, rng.uniform(0.1, 1.9, (n, 3)), device=dev)
+        cp = lattice.control_points + rng.normal(0.0, 0.05, lattice.control_points.shape)
+        cp_dev = wp.array(cp.reshape(-1, 3).astype(np.float32), dtype=wp.vec3, device=dev)
+        out = wp.empty(n, dtype=wp.vec3, device=dev)
+        ref = ffd.deform(cp)
+        for blocks in (False, True):
+            ffd._blocks_on_device = blocks
+            ffd._commands.clear()
+            for label, arg in (("host cp", cp), ("device cp", cp_dev)):
+                ffd.deform(arg, out=out)
+                err = float(np.abs(out.numpy() - ref).max())
+                t = batch_time(lambda arg=arg: ffd.deform(arg, out=out), sync, calls=20, batches=5)
+                kind = "8-point blocks" if blocks else "one point"
+                print(
+                    f"n={n:>11,} {kind:15} {label:10} {t * 1e3:8.3f} ms {24 * n / t / 1e9:7,.0f} GB/s "
+                    f"{24 * n / t / copy:5.0%} of copy  max deviation {err:.1e}"
+                )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
