@@ -215,39 +215,57 @@ def off_diagonal(L: Any) -> Any:
     return W
 
 
-def nested_dissection(points: np.ndarray, A: Any, *, leaf: int = 64) -> np.ndarray:
-    """A fill-reducing elimination order of the symmetric sparse ``A`` whose unknowns sit at
-    ``points`` (geometric nested dissection).
+def nested_dissection(points: np.ndarray, A: Any, *, leaf: int | None = None) -> np.ndarray:
+    """A fill-reducing elimination order of the symmetric positive definite sparse ``A`` whose
+    unknowns sit at ``points``: geometric nested dissection down to parts of ``leaf`` unknowns
+    (default ``max(64, m // 16)``: four levels), each part then in SuperLU's minimum-degree order.
 
     The unknowns are split at the median of the bounding box's longest axis; the unknowns of the
     lower half coupled (through ``A``'s sparsity) to the upper half form the separator; both
-    halves are ordered recursively, the separator last, down to ``leaf`` unknowns. On a surface
-    mesh the separators are curves of about ``sqrt(n)`` vertices, so the Cholesky (or symmetric
-    LU) factor stays near ``O(n log n)``; for SuperLU this halves the factor of its COLAMD order
-    and the solve time with it (``benchmarks/bench_arap.py``).
+    halves are ordered recursively, the separator last. On a surface mesh the separators are
+    curves of about ``sqrt(n)`` vertices, so the factor stays near ``O(n log n)`` and never takes
+    minimum degree's bad cases (3x the solve time and 13x the factorization on some meshes); the
+    parts' minimum-degree orders (``MMD_AT_PLUS_A`` on ``A + A^T``, read from a factorization of
+    the part) recover most of what minimum degree gains where it does well. Measured for SuperLU
+    in ``benchmarks/RESULTS.md``.
 
     Returns:
         ``(m,)`` int64 permutation: eliminate unknown ``order[0]`` first.
     """
     import scipy.sparse as sp
 
+    from ..core.sparse import superlu
+
     A = sp.csr_matrix(A)
     m = A.shape[0]
+    leaf = max(64, m // 16) if leaf is None else int(leaf)
     indptr, indices = A.indptr, A.indices
     deg = np.diff(indptr)
     upper = np.zeros(m, dtype=bool)
     out: list[np.ndarray] = []
+
+    def part_order(S: np.ndarray) -> np.ndarray:
+        if len(S) <= 64:
+            return S
+        try:
+            return S[np.argsort(superlu(A[S][:, S]).perm_c)]
+        except RuntimeError:  # a singular part (A itself is then singular): keep the order
+            return S
+
     stack: list[tuple[np.ndarray, bool]] = [(np.arange(m), False)]
     # iterative post-order: (set, expanded); a separator is emitted after both of its halves
     while stack:
         S, done = stack.pop()
-        if done or len(S) <= leaf:
+        if done:
             out.append(S)
+            continue
+        if len(S) <= leaf:
+            out.append(part_order(S))
             continue
         x = points[S, int(np.argmax(np.ptp(points[S], axis=0)))]
         hi = x > np.median(x)
         if hi.all() or not hi.any():
-            out.append(S)
+            out.append(part_order(S))
             continue
         lower, higher = S[~hi], S[hi]
         upper[higher] = True
