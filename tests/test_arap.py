@@ -478,6 +478,10 @@ def test_nested_dissection_is_a_permutation_that_reduces_fill():
     np.testing.assert_array_equal(np.sort(order), np.arange(mesh.vertex_count))
     fill = lambda M: sla.splu(M.tocsc(), permc_spec="NATURAL", diag_pivot_thresh=0.0).L.nnz  # noqa: E731
     assert fill(Q[order][:, order]) < 0.7 * fill(Q)
+    # the default: four levels, minimum-degree parts, no worse than dissecting down to 16 unknowns
+    hybrid = nested_dissection(mesh.vertices, Q)
+    np.testing.assert_array_equal(np.sort(hybrid), np.arange(mesh.vertex_count))
+    assert fill(Q[hybrid][:, hybrid]) <= fill(Q[order][:, order])
 
 
 def test_bad_tet_meshes_are_refused():
