@@ -1,6 +1,8 @@
 """FFD 4x4x4 on CUDA: the one-point power-form kernel against the 8-points-a-thread block kernels
-(the CPU path) forced on the GPU, with the control points from the host (the 64 coefficients by
-value: constant bank) and from the device (a ``wp.array``: global loads, the graph-capturable path).
+(the CPU path) forced on the GPU (``FFD._blocks_on_device``; by default the device-control-point
+path takes them on CUDA since this probe measured it), with the control points from the host (the
+64 coefficients by value: constant bank) and from the device (a ``wp.array``: global loads, the
+graph-capturable path).
 
     python benchmarks/probe_ffd_blocks.py [--device cuda:0] [--sizes 1000000,10000000]
 

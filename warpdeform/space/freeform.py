@@ -586,8 +586,12 @@ class FFD:
         self._normals_out: Any = None
         self._coords_host: np.ndarray | None = None  # read back on the first fit
         self._outside_blocks: Any = None  # CPU power form: the points it redoes (see _launch_blocks)
-        # the 8-points-a-thread kernels on CUDA too (benchmarks/probe_ffd_blocks.py measures it)
-        self._blocks_on_device = False
+        # The 8-points-a-thread kernels on CUDA: None = for device control points only (their 192
+        # coefficient floats are global loads, shared by 8 points: 0.413 -> 0.247 ms at 10M points
+        # on an H200), not for the by-value path, whose constant-bank operands the one-point
+        # kernel reads faster (0.133 against 0.188 ms); True / False force either
+        # (benchmarks/probe_ffd_blocks.py)
+        self._blocks_on_device: bool | None = None
         self._rest_host = rest
 
     # ------------------------------------------------------------------ precomputed data
@@ -748,7 +752,13 @@ class FFD:
             args = [self._coords, self._rest, offsets, self._center32, self._origin32]
             args += [self._axes32, self._axes_inv32, self._all_inside, float(self.falloff)]
             outputs = [points]
-            if (self.device.is_cpu or self._blocks_on_device) and points.is_contiguous:
+            blocks = self._blocks_on_device
+            blocks = self.device.is_cpu or (not param if blocks is None else blocks)
+            # (on CUDA the first block launch uploads the outside points' indices: not in a capture)
+            first_in_capture = (
+                self.device.is_cuda and self.device.is_capturing and self._outside_blocks is None
+            )
+            if blocks and points.is_contiguous and not first_in_capture:
                 self._launch_blocks(kernel, args, points, param, offsets)
                 return
         elif normals_in is None:
