@@ -51,6 +51,48 @@ def rotation(axis, angle: float) -> np.ndarray:
     return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * K @ K
 
 
+def method_rows(
+    device: str,
+    label: str,
+    case: str,
+    size: int,
+    *,
+    pre: float,
+    pre_repeats: int,
+    ours: float,
+    repeats: int,
+    action: str = "drag",
+    theirs: float | None = None,
+    err: float | None = None,
+    bpre: float | None = None,
+    **extra,
+) -> tuple[list[dict], dict]:
+    """One method's rows (precompute, ours per ``action``, the numpy baseline's when measured) and
+    its entry of the printed summary."""
+    common = dict(device=device, size=size, **extra)
+    rows = [
+        row("methods2005", f"{label} precompute", "warp", "call", seconds=pre, repeats=pre_repeats, **common),
+        row("methods2005", f"{label} {action}", "warp", "frame", seconds=ours, repeats=repeats, **common),
+    ]
+    if theirs is not None:
+        rows.append(
+            row(
+                "methods2005",
+                f"{label} {action}",
+                "numpy",
+                "call",
+                seconds=theirs,
+                repeats=repeats,
+                speedup=theirs / ours,
+                err=err,
+                precompute=bpre,
+                **common,
+            )
+        )
+    summary = {"case": case, "pre": pre, "ours": ours, "base_pre": bpre, "base": theirs, "err": err}
+    return rows, summary
+
+
 def timed(fn) -> tuple[float, object]:
     t0 = time.perf_counter()
     out = fn()
@@ -133,52 +175,20 @@ def bench_arap2d(device: str, triangles: int, repeats: int) -> tuple[list[dict],
     theirs = median_time(lambda: base.solve(q), repeats)
     err = float(np.abs(arap.solve(q) - base.solve(q)).max())
     m = len(F)
-    rows = [
-        row(
-            "methods2005",
-            f"ARAP2D {m} triangles precompute",
-            "warp",
-            "call",
-            device=device,
-            size=m,
-            seconds=pre,
-            repeats=3,
-            unit="triangles/s",
-        ),
-        row(
-            "methods2005",
-            f"ARAP2D {m} triangles drag",
-            "warp",
-            "frame",
-            device=device,
-            size=m,
-            seconds=ours,
-            repeats=repeats,
-            unit="triangles/s",
-        ),
-        row(
-            "methods2005",
-            f"ARAP2D {m} triangles drag",
-            "numpy",
-            "call",
-            device=device,
-            size=m,
-            seconds=theirs,
-            repeats=repeats,
-            unit="triangles/s",
-            speedup=theirs / ours,
-            err=err,
-            precompute=bpre,
-        ),
-    ]
-    return rows, {
-        "case": f"ARAP2D {m} tri",
-        "pre": pre,
-        "ours": ours,
-        "base_pre": bpre,
-        "base": theirs,
-        "err": err,
-    }
+    return method_rows(
+        device,
+        f"ARAP2D {m} triangles",
+        f"ARAP2D {m} tri",
+        m,
+        pre=pre,
+        pre_repeats=3,
+        ours=ours,
+        repeats=repeats,
+        theirs=theirs,
+        err=err,
+        bpre=bpre,
+        unit="triangles/s",
+    )
 
 
 # ============================================================================ 3D shapes
@@ -289,45 +299,22 @@ def bench_3d(device: str, vertices: int, repeats: int) -> tuple[list[dict], list
     frames = ric.anchor_rotations(con, q) @ ric.frames[con]
     theirs = median_time(lambda: base.solve(q, frames), repeats)
     err = float(np.abs(ric.solve(con, q) - base.solve(q, frames)).max())
-    rows += [
-        row(
-            "methods2005",
-            f"RIC {n} precompute",
-            "warp",
-            "call",
-            device=device,
-            size=n,
-            seconds=pre + first,
-            repeats=1,
-            first_solve=first,
-        ),
-        row(
-            "methods2005",
-            f"RIC {n} solve",
-            "warp",
-            "frame",
-            device=device,
-            size=n,
-            seconds=ours,
-            repeats=repeats,
-        ),
-        row(
-            "methods2005",
-            f"RIC {n} solve",
-            "numpy",
-            "call",
-            device=device,
-            size=n,
-            seconds=theirs,
-            repeats=repeats,
-            speedup=theirs / ours,
-            err=err,
-            precompute=bpre,
-        ),
-    ]
-    summary.append(
-        {"case": f"RIC {n} v", "pre": pre + first, "ours": ours, "base_pre": bpre, "base": theirs, "err": err}
+    r, entry = method_rows(
+        device,
+        f"RIC {n}",
+        f"RIC {n} v",
+        n,
+        pre=pre + first,
+        pre_repeats=1,
+        ours=ours,
+        repeats=repeats,
+        action="solve",
+        theirs=theirs,
+        err=err,
+        bpre=bpre,
     )
+    rows += r
+    summary.append(entry)
 
     # volumetric graph Laplacian
     pre, vgl = timed(lambda: VolumetricGraphLaplacian(mesh, con, device=device))
@@ -336,53 +323,23 @@ def bench_3d(device: str, vertices: int, repeats: int) -> tuple[list[dict], list
     theirs = median_time(lambda: base.solve(q), repeats)
     err = float(np.abs(vgl.solve(q) - base.solve(q)).max())
     N = len(vgl.graph_points)
-    rows += [
-        row(
-            "methods2005",
-            f"VGL {n} precompute",
-            "warp",
-            "call",
-            device=device,
-            size=n,
-            seconds=pre,
-            repeats=1,
-            graph_points=N,
-        ),
-        row(
-            "methods2005",
-            f"VGL {n} solve",
-            "warp",
-            "frame",
-            device=device,
-            size=n,
-            seconds=ours,
-            repeats=repeats,
-            graph_points=N,
-        ),
-        row(
-            "methods2005",
-            f"VGL {n} solve",
-            "numpy",
-            "call",
-            device=device,
-            size=n,
-            seconds=theirs,
-            repeats=repeats,
-            speedup=theirs / ours,
-            err=err,
-            precompute=bpre,
-        ),
-    ]
-    summary.append(
-        {
-            "case": f"VGL {n} v ({N} pts)",
-            "pre": pre,
-            "ours": ours,
-            "base_pre": bpre,
-            "base": theirs,
-            "err": err,
-        }
+    r, entry = method_rows(
+        device,
+        f"VGL {n}",
+        f"VGL {n} v ({N} pts)",
+        n,
+        pre=pre,
+        pre_repeats=1,
+        ours=ours,
+        repeats=repeats,
+        action="solve",
+        theirs=theirs,
+        err=err,
+        bpre=bpre,
+        graph_points=N,
     )
+    rows += r
+    summary.append(entry)
 
     # silhouette sketch: a quarter of the sphere seen from the side
     view = np.eye(4)
@@ -394,38 +351,19 @@ def bench_3d(device: str, vertices: int, repeats: int) -> tuple[list[dict], list
     pre, sketch = timed(lambda: SilhouetteSketch(mesh, roi, camera, device=device))
     stroke = sketch.silhouette_pixels + [8.0, 0.0]
     ours = median_time(lambda: sketch.solve(stroke), repeats)
-    rows += [
-        row(
-            "methods2005",
-            f"sketch {n} precompute",
-            "warp",
-            "call",
-            device=device,
-            size=len(roi),
-            seconds=pre,
-            repeats=1,
-        ),
-        row(
-            "methods2005",
-            f"sketch {n} stroke",
-            "warp",
-            "frame",
-            device=device,
-            size=len(roi),
-            seconds=ours,
-            repeats=repeats,
-        ),
-    ]
-    summary.append(
-        {
-            "case": f"sketch {n} v (ROI {len(roi)})",
-            "pre": pre,
-            "ours": ours,
-            "base_pre": None,
-            "base": None,
-            "err": None,
-        }
+    r, entry = method_rows(
+        device,
+        f"sketch {n}",
+        f"sketch {n} v (ROI {len(roi)})",
+        len(roi),
+        pre=pre,
+        pre_repeats=1,
+        ours=ours,
+        repeats=repeats,
+        action="stroke",
     )
+    rows += r
+    summary.append(entry)
     return rows, summary
 
 
