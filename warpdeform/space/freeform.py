@@ -752,8 +752,8 @@ class FFD:
             args = [self._coords, self._rest, offsets, self._center32, self._origin32]
             args += [self._axes32, self._axes_inv32, self._all_inside, float(self.falloff)]
             outputs = [points]
-            blocks = self._blocks_on_device
-            blocks = self.device.is_cpu or (not param if blocks is None else blocks)
+            forced = self._blocks_on_device
+            blocks = self.device.is_cpu or (not param if forced is None else forced)
             # (on CUDA the first block launch uploads the outside points' indices: not in a capture)
             first_in_capture = (
                 self.device.is_cuda and self.device.is_capturing and self._outside_blocks is None
