@@ -7,7 +7,9 @@ graph-capturable path).
     python benchmarks/probe_ffd_blocks.py [--device cuda:0] [--sizes 1000000,10000000]
 
 The question it answers: on the device path every point loads the 192 coefficient floats; a thread
-that evaluates 8 points loads them once for 8. Printed per case: ms a frame (20 queued frames, median
+that evaluates 8 points loads them once for 8. Two layouts of those 8: consecutive rows (the CPU's
+SIMD blocks: 96-byte strided accesses across a warp) and strided by n/8 (coalesced; the CUDA
+default for device control points). Printed per case: ms a frame (20 queued frames, median
 of 5 batches), effective bandwidth (24 bytes a point) and its share of a device copy, and the largest
 deviation from the one-point kernel with host control points.
 """
@@ -48,14 +50,17 @@ def main(argv=None) -> int:
         cp_dev = wp.array(cp.reshape(-1, 3).astype(np.float32), dtype=wp.vec3, device=dev)
         out = wp.empty(n, dtype=wp.vec3, device=dev)
         ref = ffd.deform(cp)
-        for blocks in (False, True):
+        cases = [(False, None, "one point"), (True, "rows", "8 rows/thread"), (True, "strided", "8 strided")]
+        for blocks, layout, kind in cases:
             ffd._blocks_on_device = blocks
+            ffd._block_layout = layout
             ffd._commands.clear()
             for label, arg in (("host cp", cp), ("device cp", cp_dev)):
+                if layout == "strided" and label == "host cp":
+                    continue  # (the by-value path has no strided layout: the same as 8 rows)
                 ffd.deform(arg, out=out)
                 err = float(np.abs(out.numpy() - ref).max())
                 t = batch_time(lambda arg=arg: ffd.deform(arg, out=out), sync, calls=20, batches=5)
-                kind = "8-point blocks" if blocks else "one point"
                 print(
                     f"n={n:>11,} {kind:15} {label:10} {t * 1e3:8.3f} ms {24 * n / t / 1e9:7,.0f} GB/s "
                     f"{24 * n / t / copy:5.0%} of copy  max deviation {err:.1e}"

@@ -136,13 +136,15 @@ def test_kernel_paths_agree_on_a_tricubic_lattice(device, path, outside):
         assert_close(g.deform(arg), want[inside], point_tol(cp), f"{path} kernel, all inside")
 
 
+@pytest.mark.parametrize("layout", ["rows", "strided"])
 @pytest.mark.parametrize("count", [1, 7, 8, 9, 203])
 @pytest.mark.parametrize("outside", ["falloff", "keep", "extrapolate"])
-def test_cpu_power_blocks_cover_every_point(monkeypatch, count, outside):
+def test_cpu_power_blocks_cover_every_point(monkeypatch, count, outside, layout):
     """On the CPU the power form runs 8 points per thread in SIMD lanes over the first n // 8 * 8
     points (split over threads), then redoes those outside the box from their coordinates, and
     the last n % 8 go to the one-point kernel: every point matches the oracle, for numpy and
-    device control points, frame after frame."""
+    device control points, frame after frame. ``strided`` forces the GPU layout of the device
+    control points' launch (thread j takes the points j + k n/8) on the CPU."""
     import warpdeform.core.launch as launch
 
     monkeypatch.setattr(launch, "MIN_CHUNK", 2)
@@ -153,7 +155,8 @@ def test_cpu_power_blocks_cover_every_point(monkeypatch, count, outside):
         pts = ref.to_world(rng.uniform(-0.4, 1.4, size=(count, 3)), lat.origin, lat.axes)
         falloff = 0.6 if outside == "falloff" else 0.0
         f = FFD(lat, pts, outside=outside, falloff=falloff, device="cpu")
-        assert f._power_path()
+        f._block_layout = layout
+        assert f._power_path() and f._strided_blocks(param=False) == (layout == "strided")
         for frame in range(2):
             cp = displaced(rng, lat)
             want = ref.deform(pts, lat.origin, lat.axes, cp, "bernstein", outside, falloff)

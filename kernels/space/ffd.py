@@ -785,29 +785,11 @@ def power_eval(p: wp.vec3, coeffs: Any) -> wp.vec3:
     return disp
 
 
-@wp.kernel(enable_backward=False)
-def ffd_tricubic_power_block_kernel(
-    rest: wp.array(dtype=mat8x3),
-    coeffs: Any,
-    center: wp.vec3,
-    axes_inv: wp.mat33,
-    # outputs
-    points: wp.array(dtype=mat8x3),
-):
-    """:func:`ffd_tricubic_power_kernel` for 8 consecutive points per thread (the CPU path), all
-    taken as inside the box: the same centred power form and Horner order, lane by lane in vec8
-    (no per-lane branch: one in this kernel, even never taken, kept clang from vectorizing it;
-    5x slower). The points outside the box are then redone by :func:`ffd_power_outside_kernel`.
-    With ``coeffs`` a device array it is about 5x slower too (loads in the chain): the CPU path
-    passes the by-value ``mat64x3`` except during a graph capture."""
-    b = wp.tid()
-    XT = wp.transpose(rest[b])  # rows: the 8 points' x, y, z
-    dx = XT[0] - vec8(center[0])
-    dy = XT[1] - vec8(center[1])
-    dz = XT[2] - vec8(center[2])
-    s = axes_inv[0, 0] * dx + axes_inv[0, 1] * dy + axes_inv[0, 2] * dz
-    t = axes_inv[1, 0] * dx + axes_inv[1, 1] * dy + axes_inv[1, 2] * dz
-    u = axes_inv[2, 0] * dx + axes_inv[2, 1] * dy + axes_inv[2, 2] * dz
+@wp.func
+def power_chain8(s: vec8, t: vec8, u: vec8, coeffs: Any):
+    """The centred power form's displacement of 8 points at once, lane by lane (the Horner order of
+    :func:`ffd_tricubic_power_kernel`; each coefficient is read once for the 8 points): returns the
+    x, y and z components as three vec8."""
     dispx = vec8(0.0)
     dispy = vec8(0.0)
     dispz = vec8(0.0)
@@ -842,7 +824,69 @@ def ffd_tricubic_power_block_kernel(
             dispx = wp.cw_mul(dispx, s) + Yx
             dispy = wp.cw_mul(dispy, s) + Yy
             dispz = wp.cw_mul(dispz, s) + Yz
+    return dispx, dispy, dispz
+
+
+@wp.kernel(enable_backward=False)
+def ffd_tricubic_power_block_kernel(
+    rest: wp.array(dtype=mat8x3),
+    coeffs: Any,
+    center: wp.vec3,
+    axes_inv: wp.mat33,
+    # outputs
+    points: wp.array(dtype=mat8x3),
+):
+    """:func:`ffd_tricubic_power_kernel` for 8 consecutive points per thread (the CPU path), all
+    taken as inside the box: the same centred power form and Horner order, lane by lane in vec8
+    (no per-lane branch: one in this kernel, even never taken, kept clang from vectorizing it;
+    5x slower). The points outside the box are then redone by :func:`ffd_power_outside_kernel`.
+    With ``coeffs`` a device array it is about 5x slower too (loads in the chain): the CPU path
+    passes the by-value ``mat64x3`` except during a graph capture."""
+    b = wp.tid()
+    XT = wp.transpose(rest[b])  # rows: the 8 points' x, y, z
+    dx = XT[0] - vec8(center[0])
+    dy = XT[1] - vec8(center[1])
+    dz = XT[2] - vec8(center[2])
+    s = axes_inv[0, 0] * dx + axes_inv[0, 1] * dy + axes_inv[0, 2] * dz
+    t = axes_inv[1, 0] * dx + axes_inv[1, 1] * dy + axes_inv[1, 2] * dz
+    u = axes_inv[2, 0] * dx + axes_inv[2, 1] * dy + axes_inv[2, 2] * dz
+    dispx, dispy, dispz = power_chain8(s, t, u, coeffs)
     points[b] = wp.transpose(wp.matrix_from_rows(XT[0] + dispx, XT[1] + dispy, XT[2] + dispz))
+
+
+@wp.kernel(enable_backward=False)
+def ffd_tricubic_power_strided_kernel(
+    rest: wp.array(dtype=wp.vec3),
+    coeffs: Any,
+    center: wp.vec3,
+    axes_inv: wp.mat33,
+    stride: int,
+    # outputs
+    points: wp.array(dtype=wp.vec3),
+):
+    """The block kernel's 8 points a thread laid out for a GPU: thread ``j`` takes the points
+    ``j + k * stride`` (k = 0..7), so a warp's loads and stores of each lane are coalesced (8
+    consecutive rows a thread are 96-byte strided accesses there), while each coefficient is still
+    read once for 8 points (the device-control-point path: global loads, not constant-bank
+    operands). Every point is taken as inside; :func:`ffd_power_outside_kernel` redoes the rest."""
+    j = wp.tid()
+    rx = vec8(0.0)
+    ry = vec8(0.0)
+    rz = vec8(0.0)
+    for k in range(8):  # unrolled (POWER_BLOCK lanes)
+        x = rest[j + k * stride]
+        rx[k] = x[0]
+        ry[k] = x[1]
+        rz[k] = x[2]
+    dx = rx - vec8(center[0])
+    dy = ry - vec8(center[1])
+    dz = rz - vec8(center[2])
+    s = axes_inv[0, 0] * dx + axes_inv[0, 1] * dy + axes_inv[0, 2] * dz
+    t = axes_inv[1, 0] * dx + axes_inv[1, 1] * dy + axes_inv[1, 2] * dz
+    u = axes_inv[2, 0] * dx + axes_inv[2, 1] * dy + axes_inv[2, 2] * dz
+    dispx, dispy, dispz = power_chain8(s, t, u, coeffs)
+    for k in range(8):
+        points[j + k * stride] = wp.vec3(rx[k] + dispx[k], ry[k] + dispy[k], rz[k] + dispz[k])
 
 
 @wp.kernel(enable_backward=False)
@@ -876,5 +920,6 @@ def ffd_power_outside_kernel(
 
 FFD_POWER_BLOCK_ARRAY = wp.overload(ffd_tricubic_power_block_kernel, {"coeffs": wp.array(dtype=wp.vec3)})
 FFD_POWER_BLOCK_PARAM = wp.overload(ffd_tricubic_power_block_kernel, {"coeffs": mat64x3})
+FFD_POWER_STRIDED_ARRAY = wp.overload(ffd_tricubic_power_strided_kernel, {"coeffs": wp.array(dtype=wp.vec3)})
 FFD_POWER_OUTSIDE_ARRAY = wp.overload(ffd_power_outside_kernel, {"coeffs": wp.array(dtype=wp.vec3)})
 FFD_POWER_OUTSIDE_PARAM = wp.overload(ffd_power_outside_kernel, {"coeffs": mat64x3})

@@ -592,6 +592,9 @@ class FFD:
         # kernel reads faster (0.133 against 0.188 ms); True / False force either
         # (benchmarks/probe_ffd_blocks.py)
         self._blocks_on_device: bool | None = None
+        # their layout for device control points: None = strided on CUDA (thread j takes points
+        # j + k n/8: coalesced), the CPU's 8 consecutive rows elsewhere; "rows" / "strided" force
+        self._block_layout: str | None = None
         self._rest_host = rest
 
     # ------------------------------------------------------------------ precomputed data
@@ -816,7 +819,12 @@ class FFD:
             n, L, dev = self.vertex_count, K.POWER_BLOCK, self.device
             nb = n // L
             cmds = []  # (recorded launch, index of the offsets argument)
-            if nb:
+            if nb and self._strided_blocks(param):
+                # GPU layout: thread j takes the points j + k * nb (coalesced lanes); not split
+                block_args = [self._rest, offsets, self._center32, self._axes_inv32, nb]
+                split = [False] * 6
+                cmds.append((RecordedLaunch(K.FFD_POWER_STRIDED_ARRAY, nb, block_args, [points], dev, split), 1))
+            elif nb:
                 rest_b, points_b = (
                     wp.array(ptr=a.ptr, dtype=K.mat8x3, shape=nb, device=dev) for a in (self._rest, points)
                 )
@@ -852,6 +860,15 @@ class FFD:
                     cmd.set_param(index, offsets)
         for cmd, _ in cmds:
             cmd.launch()
+
+    def _strided_blocks(self, param: bool) -> bool:
+        """Whether the 8-points-a-thread launch takes the strided (GPU) layout: on CUDA for device
+        control points unless ``_block_layout`` says ``"rows"``; anywhere when it says
+        ``"strided"`` (the tests run it on the CPU)."""
+        layout = self._block_layout
+        if param or layout == "rows":
+            return False
+        return layout == "strided" or self.device.is_cuda
 
     def _power_path(self) -> bool:
         """Whether points-only frames take the power-form kernel (4x4x4 lattice; on the CPU in
