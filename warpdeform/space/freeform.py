@@ -823,7 +823,9 @@ class FFD:
                 # GPU layout: thread j takes the points j + k * nb (coalesced lanes); not split
                 block_args = [self._rest, offsets, self._center32, self._axes_inv32, nb]
                 split = [False] * 6
-                cmds.append((RecordedLaunch(K.FFD_POWER_STRIDED_ARRAY, nb, block_args, [points], dev, split), 1))
+                cmds.append(
+                    (RecordedLaunch(K.FFD_POWER_STRIDED_ARRAY, nb, block_args, [points], dev, split), 1)
+                )
             elif nb:
                 rest_b, points_b = (
                     wp.array(ptr=a.ptr, dtype=K.mat8x3, shape=nb, device=dev) for a in (self._rest, points)
