@@ -11,6 +11,8 @@
 set -uo pipefail
 export PYTHONPATH=$HOME/warpsite${PYTHONPATH:+:$PYTHONPATH}
 export PYTHONUNBUFFERED=1
+# kernels compiled here ahead of time for sm_90 (.gpu/aot.py), carried to $HOME/kcache: loaded, not compiled
+[ -d "$HOME/kcache" ] && export WARP_CACHE_PATH=$HOME/kcache
 out=${OUT:-/tmp}
 nvidia-smi --query-gpu=name,memory.total,driver_version,clocks.max.memory --format=csv | tee -a "$out/gpu.txt"
 for name in "$@"; do
@@ -18,6 +20,8 @@ for name in "$@"; do
     tests)
       timeout 400 python3 -m pytest -q -x -k cuda tests/test_ffd.py tests/test_skinning.py \
         tests/test_shape_matching.py tests/test_mesh.py tests/test_twist.py tests/test_device.py 2>&1 | tee "$out/tests.txt" ;;
+    tests-ffd)  # FFD's CUDA tests alone (after a change to its device paths)
+      timeout 200 python3 -m pytest -q -k cuda tests/test_ffd.py 2>&1 | tee "$out/tests-ffd.txt" ;;
     run)
       timeout 560 python3 benchmarks/run.py --device cuda:0 --out-dir "$out" --no-results-md 2>&1 | tee "$out/run.txt" ;;
     run-quick)
