@@ -52,9 +52,9 @@ for name in "$@"; do
     targets-arap)  # the 100k-vertex iteration (Igea, 134k), each backend
       timeout 150 python3 benchmarks/bench_arap.py --device cuda:0 --cases igea --backends scipy,cholespy,warp \
         --repeats 3 2>&1 | tee "$out/arap.txt" ;;
-    targets-decompose)  # SSDR 100k x 100 frames x 30 bones; numpy only at 10k
-      timeout 180 python3 benchmarks/bench_decompose.py --device cuda:0 --sizes 10000,100000 --repeats 2 \
-        --baseline-limit 10000 2>&1 | tee "$out/decompose.txt" ;;
+    targets-decompose)  # SSDR 100k x 100 frames x 30 bones (numpy: measured on the CPU, 10k)
+      timeout 180 python3 benchmarks/bench_decompose.py --device cuda:0 --sizes 100000 --repeats 2 \
+        --baseline-limit 0 2>&1 | tee "$out/decompose.txt" ;;
     targets-dynamics)
       timeout 200 python3 benchmarks/bench_shape_matching.py --device cuda:0 --modes linear,quadratic --repeats 3 \
         --numpy-max 0 2>&1 | tee "$out/shape_matching.txt" ;;
@@ -65,7 +65,7 @@ for name in "$@"; do
       timeout 90 python3 benchmarks/probe_ffd_blocks.py --device cuda:0 2>&1 | tee "$out/probe_ffd.txt"
       timeout 120 python3 benchmarks/probe_shape_matching_kernels.py --device cuda:0 2>&1 | tee "$out/probe_sm.txt" ;;
     eigen)  # Table 1 on the device (the first run fills the eigenbasis cache: cold eigensolves)
-      timeout 200 python3 benchmarks/bench_eigen.py --device cuda:0 --repeats 5 2>&1 | tee "$out/eigen.txt" ;;
+      timeout 200 python3 benchmarks/bench_eigen.py --device cuda:0 --repeats 5 --meshes armadillo-25k 2>&1 | tee "$out/eigen.txt" ;;
     *)
       timeout 400 python3 "benchmarks/bench_$name.py" --device cuda:0 2>&1 | tee "$out/$name.txt" ;;
   esac
