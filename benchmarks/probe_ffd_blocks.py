@@ -56,8 +56,6 @@ def main(argv=None) -> int:
             ffd._block_layout = layout
             ffd._commands.clear()
             for label, arg in (("host cp", cp), ("device cp", cp_dev)):
-                if layout == "strided" and label == "host cp":
-                    continue  # (the by-value path has no strided layout: the same as 8 rows)
                 ffd.deform(arg, out=out)
                 err = float(np.abs(out.numpy() - ref).max())
                 t = batch_time(lambda arg=arg: ffd.deform(arg, out=out), sync, calls=20, batches=5)

@@ -156,7 +156,7 @@ def test_cpu_power_blocks_cover_every_point(monkeypatch, count, outside, layout)
         falloff = 0.6 if outside == "falloff" else 0.0
         f = FFD(lat, pts, outside=outside, falloff=falloff, device="cpu")
         f._block_layout = layout
-        assert f._power_path() and f._strided_blocks(param=False) == (layout == "strided")
+        assert f._power_path() and f._strided_blocks(param=True) == (layout == "strided")
         for frame in range(2):
             cp = displaced(rng, lat)
             want = ref.deform(pts, lat.origin, lat.axes, cp, "bernstein", outside, falloff)

@@ -921,5 +921,6 @@ def ffd_power_outside_kernel(
 FFD_POWER_BLOCK_ARRAY = wp.overload(ffd_tricubic_power_block_kernel, {"coeffs": wp.array(dtype=wp.vec3)})
 FFD_POWER_BLOCK_PARAM = wp.overload(ffd_tricubic_power_block_kernel, {"coeffs": mat64x3})
 FFD_POWER_STRIDED_ARRAY = wp.overload(ffd_tricubic_power_strided_kernel, {"coeffs": wp.array(dtype=wp.vec3)})
+FFD_POWER_STRIDED_PARAM = wp.overload(ffd_tricubic_power_strided_kernel, {"coeffs": mat64x3})
 FFD_POWER_OUTSIDE_ARRAY = wp.overload(ffd_power_outside_kernel, {"coeffs": wp.array(dtype=wp.vec3)})
 FFD_POWER_OUTSIDE_PARAM = wp.overload(ffd_power_outside_kernel, {"coeffs": mat64x3})

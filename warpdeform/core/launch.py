@@ -78,9 +78,9 @@ class RecordedLaunch:
     split arrays (the kernel sees its chunk from index 0, which is why only element-indexed
     arrays may be split, and kernels with atomics must not be), taken in turn by the calling
     thread and ``threads - 1`` pool threads; a CPU graph capture in progress gets the single
-    launch. ``grain`` is the number of elements one thread index handles (a kernel over blocks
-    of 8 points has ``grain=8``): the minimum chunk is ``MIN_CHUNK`` elements, ``MIN_CHUNK //
-    grain`` thread indices.
+    launch, and so does a kernel with no split argument. ``grain`` is the number of elements one
+    thread index handles (a kernel over blocks of 8 points has ``grain=8``): the minimum chunk is
+    ``MIN_CHUNK`` elements, ``MIN_CHUNK // grain`` thread indices.
     """
 
     def __init__(
@@ -102,7 +102,8 @@ class RecordedLaunch:
         self._whole = wp.launch(kernel, dim=n, inputs=inputs, outputs=outputs, device=device, record_cmd=True)
         self._chunks: list = []
         min_chunk = max(1, MIN_CHUNK // max(1, int(grain)))
-        self._threads = max(1, min(cpu_threads(), n // min_chunk)) if device.is_cpu else 1
+        # (with no argument split, a chunk's thread ids could not reach its elements: one launch)
+        self._threads = max(1, min(cpu_threads(), n // min_chunk)) if device.is_cpu and any(split) else 1
         if self._threads > 1:
             # a few chunks per thread, taken in turn by whichever thread is free: a core that
             # is slowed down (a busy or shared machine) then does less instead of holding up all

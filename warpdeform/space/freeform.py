@@ -821,11 +821,9 @@ class FFD:
             cmds = []  # (recorded launch, index of the offsets argument)
             if nb and self._strided_blocks(param):
                 # GPU layout: thread j takes the points j + k * nb (coalesced lanes); not split
+                block = K.FFD_POWER_STRIDED_PARAM if param else K.FFD_POWER_STRIDED_ARRAY
                 block_args = [self._rest, offsets, self._center32, self._axes_inv32, nb]
-                split = [False] * 6
-                cmds.append(
-                    (RecordedLaunch(K.FFD_POWER_STRIDED_ARRAY, nb, block_args, [points], dev, split), 1)
-                )
+                cmds.append((RecordedLaunch(block, nb, block_args, [points], dev, [False] * 6), 1))
             elif nb:
                 rest_b, points_b = (
                     wp.array(ptr=a.ptr, dtype=K.mat8x3, shape=nb, device=dev) for a in (self._rest, points)
@@ -834,6 +832,7 @@ class FFD:
                 block_args = [rest_b, offsets, self._center32, self._axes_inv32]
                 split = [True, False, False, False, True]
                 cmds.append((RecordedLaunch(block, nb, block_args, [points_b], dev, split, grain=L), 1))
+            if nb:  # either layout took every point as inside: redo those outside the box
                 if self._outside_blocks is None:
                     w = self.coordinates[: nb * L, 3]
                     keep = (w != 1.0) | ~self.lattice.contains(self._rest_host[: nb * L])
@@ -864,13 +863,13 @@ class FFD:
             cmd.launch()
 
     def _strided_blocks(self, param: bool) -> bool:
-        """Whether the 8-points-a-thread launch takes the strided (GPU) layout: on CUDA for device
-        control points unless ``_block_layout`` says ``"rows"``; anywhere when it says
-        ``"strided"`` (the tests run it on the CPU)."""
+        """Whether the 8-points-a-thread launch takes the strided (GPU) layout: by default on CUDA
+        for device control points; ``_block_layout`` ``"rows"`` / ``"strided"`` forces either for
+        both kinds of control points, on any device (the tests run both on the CPU)."""
         layout = self._block_layout
-        if param or layout == "rows":
-            return False
-        return layout == "strided" or self.device.is_cuda
+        if layout is not None:
+            return layout == "strided"
+        return not param and self.device.is_cuda
 
     def _power_path(self) -> bool:
         """Whether points-only frames take the power-form kernel (4x4x4 lattice; on the CPU in
