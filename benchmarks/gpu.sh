@@ -59,10 +59,10 @@ for name in "$@"; do
       timeout 200 python3 benchmarks/bench_shape_matching.py --device cuda:0 --modes linear,quadratic --repeats 3 \
         --numpy-max 0 2>&1 | tee "$out/shape_matching.txt" ;;
     targets-skinning)
-      timeout 200 python3 benchmarks/bench_skinning.py --device cuda:0 --sizes 10000000 --baseline-max 0 \
+      timeout 200 python3 benchmarks/bench_skinning.py --device cuda:0 --sizes 10000000 --influences 4 --baseline-max 0 \
         2>&1 | tee "$out/skinning.txt" ;;
     probes)  # FFD's device-control-point path with 8 points a thread; shape matching's kernels by mode
-      timeout 90 python3 benchmarks/probe_ffd_blocks.py --device cuda:0 2>&1 | tee "$out/probe_ffd.txt"
+      timeout 90 python3 benchmarks/probe_ffd_blocks.py --device cuda:0 --sizes 10000000 2>&1 | tee "$out/probe_ffd.txt"
       timeout 120 python3 benchmarks/probe_shape_matching_kernels.py --device cuda:0 2>&1 | tee "$out/probe_sm.txt" ;;
     eigen)  # Table 1 on the device (the first run fills the eigenbasis cache: cold eigensolves)
       timeout 200 python3 benchmarks/bench_eigen.py --device cuda:0 --repeats 5 --meshes armadillo-25k 2>&1 | tee "$out/eigen.txt" ;;
