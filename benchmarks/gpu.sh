@@ -44,8 +44,8 @@ for name in "$@"; do
     arap-aa)  # plain against Anderson on the armadillo edit, each device backend (.gpu/aa_cuda.py, carried)
       timeout 90 python3 .gpu/aa_cuda.py cuda:0 2>&1 | tee "$out/arap-aa.txt" ;;
     targets-cage)  # 1M points with a 1k-vertex cage: coordinates and the frame
-      timeout 150 python3 benchmarks/bench_cage.py --device cuda:0 --sizes 1000000 --cages 13 --methods mvc,green \
-        --repeats 3 2>&1 | tee "$out/cage.txt" ;;
+      timeout 150 python3 benchmarks/bench_cage.py --device cuda:0 --sizes 1000000 --cages 13 --methods mvc \
+        --repeats 2 2>&1 | tee "$out/cage.txt" ;;
     targets-ffd)  # FFD at 1M / 10M points, host and device control points
       timeout 150 python3 benchmarks/bench_ffd.py --device cuda:0 --sizes 1000000,10000000 --numpy-max 1000000 \
         2>&1 | tee "$out/ffd.txt" ;;
@@ -53,7 +53,7 @@ for name in "$@"; do
       timeout 150 python3 benchmarks/bench_arap.py --device cuda:0 --cases igea --backends scipy,cholespy,warp \
         --repeats 3 2>&1 | tee "$out/arap.txt" ;;
     targets-decompose)  # SSDR 100k x 100 frames x 30 bones (numpy: measured on the CPU, 10k)
-      timeout 180 python3 benchmarks/bench_decompose.py --device cuda:0 --sizes 100000 --repeats 2 \
+      timeout 180 python3 benchmarks/bench_decompose.py --device cuda:0 --sizes 100000 --repeats 1 \
         --baseline-limit 0 2>&1 | tee "$out/decompose.txt" ;;
     targets-dynamics)
       timeout 200 python3 benchmarks/bench_shape_matching.py --device cuda:0 --modes linear,quadratic --repeats 3 \
