@@ -11,7 +11,7 @@
 set -uo pipefail
 export PYTHONPATH=$HOME/warpsite${PYTHONPATH:+:$PYTHONPATH}
 export PYTHONUNBUFFERED=1
-# kernels compiled here ahead of time for sm_90 (.gpu/aot.py), carried to $HOME/kcache: loaded, not compiled
+# kernels compiled here ahead of time for sm_90 (benchmarks/gpu_aot.py), carried to $HOME/kcache: loaded, not compiled
 [ -d "$HOME/kcache" ] && export WARP_CACHE_PATH=$HOME/kcache
 out=${OUT:-/tmp}
 nvidia-smi --query-gpu=name,memory.total,driver_version,clocks.max.memory --format=csv | tee -a "$out/gpu.txt"
