@@ -6,8 +6,9 @@ One step is three launches:
    particles (on CPU a chunk is the whole cluster) sums, in one pass, the weighted offsets and
    the moment matrix;
 2. ``cluster_fit_kernel``: one thread per cluster adds its chunks, forms the centre of mass and
-   ``A_pq``, takes the polar part and writes the cluster's goal transform (3x3, or 3x9 in
-   quadratic mode) and its updated plastic state;
+   ``A_pq``, takes the polar part and writes the cluster's goal transform (3x3; in quadratic
+   mode the 3x9 folded with the rest frame into a 3x11, :func:`stored_transform`) and its
+   updated plastic state;
 3. ``particle_step_kernel``: one thread per particle walks its CSR segment of clusters, averages
    the goals, integrates (symplectic Euler, as the paper) and resolves collisions. Each thread
    reads and writes only its own particle, so it may run in place (``positions_in is
@@ -33,6 +34,7 @@ vec9 = wp.types.vector(length=9, dtype=wp.float32)
 mat39 = wp.types.matrix(shape=(3, 9), dtype=wp.float32)
 mat99 = wp.types.matrix(shape=(9, 9), dtype=wp.float32)
 vec10 = wp.types.vector(length=10, dtype=wp.float32)
+mat311 = wp.types.matrix(shape=(3, 11), dtype=wp.float32)
 
 # linear mode: a cluster whose fitted A has det(A) at or below this (compressed below a tenth of
 # its volume, flattened or inverted) falls back to its rotation; dividing by det^(1/3) there would
@@ -226,6 +228,70 @@ def goal_transform(
     return G
 
 
+@wp.func
+def stored_transform(clusters: AffineClusters, c: int, cm: wp.vec3, G: wp.mat33) -> wp.mat33:
+    """What the step's goal gather reads of an affine cluster besides its centre: ``G`` itself."""
+    return G
+
+
+@wp.func
+def stored_transform(clusters: QuadraticClusters, c: int, cm: wp.vec3, G: mat39) -> mat311:
+    """A quadratic cluster's goal map folded into one 3x11 ``F = [c0 | t | H]`` (132 bytes, one
+    read per membership in the gather instead of 160 from three arrays):
+
+        g(x0) = x_cm + G q~ = t + H m(q),   q = x0 - c0,
+        m(q) = (qx, qy, qz, qx^2, qy^2, qz^2, qx qy, qy qz, qz qx)
+
+    with ``H = [G_lin | G_quad / s]`` and ``t = x_cm - G_quad mu / s`` (``mu`` the monomials'
+    cluster means, ``1 / s`` the inverse RMS radius of :func:`quadratic_coordinates`)."""
+    f = clusters.rest_frames[c]
+    inv_s = f[9]
+    F = mat311()
+    t = wp.vec3(cm[0], cm[1], cm[2])
+    for r in range(3):
+        F[r, 0] = f[r]
+        for k in range(3):
+            F[r, 2 + k] = G[r, k]
+        for k in range(3, 9):
+            h = G[r, k] * inv_s
+            F[r, 2 + k] = h
+            t[r] = t[r] - h * f[k]  # f[3..8]: the means of the six quadratic monomials
+    for r in range(3):
+        F[r, 1] = t[r]
+    return F
+
+
+@wp.func
+def cluster_goal(
+    clusters: AffineClusters,
+    c: int,
+    x0: wp.vec3,
+    cluster_centers: wp.array(dtype=wp.vec3),
+    cluster_transforms: wp.array(dtype=wp.mat33),
+) -> wp.vec3:
+    """``x_cm + G (x0 - c0)``: cluster ``c``'s goal for the particle at rest position ``x0``."""
+    return cluster_centers[c] + cluster_transforms[c] * (x0 - clusters.rest_centers[c])
+
+
+@wp.func
+def cluster_goal(
+    clusters: QuadraticClusters,
+    c: int,
+    x0: wp.vec3,
+    cluster_centers: wp.array(dtype=wp.vec3),
+    cluster_transforms: wp.array(dtype=mat311),
+) -> wp.vec3:
+    """``t + H m(x0 - c0)`` from the folded frame of :func:`stored_transform` (the centre is in
+    ``t``: ``cluster_centers`` is not read)."""
+    F = cluster_transforms[c]
+    q = x0 - wp.vec3(F[0, 0], F[1, 0], F[2, 0])
+    m = vec9(q[0], q[1], q[2], q[0] * q[0], q[1] * q[1], q[2] * q[2], q[0] * q[1], q[1] * q[2], q[2] * q[0])
+    g = wp.vec3(F[0, 1], F[1, 1], F[2, 1])
+    for k in range(9):
+        g += wp.vec3(F[0, 2 + k], F[1, 2 + k], F[2, 2 + k]) * m[k]
+    return g
+
+
 # ------------------------------------------------------------------------------ cluster fits
 @wp.kernel(enable_backward=False)
 def cluster_moments_kernel(
@@ -320,7 +386,7 @@ def cluster_fit_kernel(
         A = apq3 * cluster_aqq_inverse[c]
         Sp = plastic_update(A * wp.inverse(Sp), Sp, plastic_yield, creep_dt, plastic_max)
     cluster_centers[c] = cm
-    cluster_transforms[c] = G
+    cluster_transforms[c] = stored_transform(clusters, c, cm, G)
     plastic_out[c] = Sp
 
 
@@ -343,8 +409,7 @@ def particle_goal(
     x0 = rest_positions[i]
     g = wp.vec3()
     for k in range(start, end):
-        c = particle_clusters[k]
-        g += cluster_centers[c] + cluster_transforms[c] * rest_coordinates(clusters, c, x0)
+        g += cluster_goal(clusters, particle_clusters[k], x0, cluster_centers, cluster_transforms)
     return g / float(end - start)
 
 
@@ -525,7 +590,7 @@ CLUSTER_SHAPES = {
         "clusters": QuadraticClusters,
         "chunk_moments": wp.array(dtype=mat39),
         "chunk_rest_sums": wp.array(dtype=vec9),
-        "cluster_transforms": wp.array(dtype=mat39),
+        "cluster_transforms": wp.array(dtype=mat311),  # the folded goal frames (stored_transform)
     },
 }
 SHAPE_MATCHING_KERNELS = {}

@@ -514,7 +514,7 @@ class ShapeMatching:
             frames = np.c_[self._cluster_rest_centers, self._sq_mean, self._cr_mean, self._inv_scale]
             shape.rest_frames = to_warp(frames, K.vec10, d)
             shape.aqq_inverse = to_warp(self._aqq9_inv, K.mat99, d)
-            self._transforms_wp = wp.zeros(C, dtype=K.mat39, device=d)
+            self._transforms_wp = wp.zeros(C, dtype=K.mat311, device=d)  # folded goal frames
         else:
             shape = K.AffineClusters()
             shape.rest_centers = to_warp(self._cluster_rest_centers, wp.vec3, d)
