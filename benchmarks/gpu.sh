@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # GPU benchmark run on the lent machine (see ../shared/GPU.md for bringing Warp there).
-# Usage (in the checkout, after .gpu/setup.sh): bash benchmarks/gpu.sh run tests   (or: ffd skinning shape_matching ...)
+# Usage (in the checkout, after .gpu/setup.sh): bash benchmarks/gpu.sh run tests   (or: targets, ffd, skinning ...)
 # Each benchmark's log goes to $OUT/<name>.txt (or /tmp if OUT is unset). "run" is benchmarks/run.py
 # (everything in one process, about 6 minutes): its results-cuda0.json and throughput PNG go to $OUT
 # too; bring the JSON back and render RESULTS.md here with
@@ -15,7 +15,16 @@ export PYTHONUNBUFFERED=1
 [ -d "$HOME/kcache" ] && export WARP_CACHE_PATH=$HOME/kcache
 out=${OUT:-/tmp}
 nvidia-smi --query-gpu=name,memory.total,driver_version,clocks.max.memory --format=csv | tee -a "$out/gpu.txt"
+# "targets": the open issues' GPU targets in the order they were prepared (12, 13, 16, 17, 18)
+names=()
 for name in "$@"; do
+  if [ "$name" = targets ]; then
+    names+=(targets-decompose targets-cage eigen targets-arap probes tests-ffd targets-skinning)
+  else
+    names+=("$name")
+  fi
+done
+for name in "${names[@]}"; do
   case $name in
     tests)
       timeout 400 python3 -m pytest -q -x -k cuda tests/test_ffd.py tests/test_skinning.py \
