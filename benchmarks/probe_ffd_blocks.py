@@ -28,6 +28,71 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from _common import batch_time, copy_bandwidth  # noqa: E402
 
 
+def rolled_kernel():
+    """A candidate for the device-control-point path, timed beside the library's kernels: the
+    strided 8-points-a-thread evaluation with the outer Horner loop kept rolled (a runtime trip
+    count), so that the compiler cannot hoist all 192 coefficient loads. ptxas for sm_90 gives the
+    library's array-coefficient kernels 128 (one point) and 254 (8 strided) registers against 32
+    for the by-value one-point kernel: a quarter and an eighth of the occupancy. Every point is
+    taken as inside (this probe's points are)."""
+    import warp as wp
+    from warpdeform.kernels.space import ffd as K
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def ffd_power_strided_rolled_kernel(
+        rest: wp.array(dtype=wp.vec3),
+        coeffs: wp.array(dtype=wp.vec3),
+        center: wp.vec3,
+        axes_inv: wp.mat33,
+        stride: int,
+        outer: int,
+        points: wp.array(dtype=wp.vec3),
+    ):
+        j = wp.tid()
+        rx = K.vec8(0.0)
+        ry = K.vec8(0.0)
+        rz = K.vec8(0.0)
+        for k in range(8):
+            x = rest[j + k * stride]
+            rx[k] = x[0]
+            ry[k] = x[1]
+            rz[k] = x[2]
+        dx = rx - K.vec8(center[0])
+        dy = ry - K.vec8(center[1])
+        dz = rz - K.vec8(center[2])
+        s = axes_inv[0, 0] * dx + axes_inv[0, 1] * dy + axes_inv[0, 2] * dz
+        t = axes_inv[1, 0] * dx + axes_inv[1, 1] * dy + axes_inv[1, 2] * dz
+        u = axes_inv[2, 0] * dx + axes_inv[2, 1] * dy + axes_inv[2, 2] * dz
+        dispx = K.vec8(0.0)
+        dispy = K.vec8(0.0)
+        dispz = K.vec8(0.0)
+        for a0 in range(outer):  # 4 at run time: not unrolled
+            Yx = K.vec8(0.0)
+            Yy = K.vec8(0.0)
+            Yz = K.vec8(0.0)
+            for b0 in range(4):
+                k0 = (3 - a0) * 16 + (3 - b0) * 4
+                c = coeffs[k0 + 3]
+                Zx = K.vec8(c[0])
+                Zy = K.vec8(c[1])
+                Zz = K.vec8(c[2])
+                for c0 in range(3):
+                    c = coeffs[k0 + 2 - c0]
+                    Zx = K.horner8(Zx, u, c[0])
+                    Zy = K.horner8(Zy, u, c[1])
+                    Zz = K.horner8(Zz, u, c[2])
+                Yx = wp.cw_mul(Yx, t) + Zx
+                Yy = wp.cw_mul(Yy, t) + Zy
+                Yz = wp.cw_mul(Yz, t) + Zz
+            dispx = wp.cw_mul(dispx, s) + Yx
+            dispy = wp.cw_mul(dispy, s) + Yy
+            dispz = wp.cw_mul(dispz, s) + Yz
+        for k in range(8):
+            points[j + k * stride] = wp.vec3(rx[k] + dispx[k], ry[k] + dispy[k], rz[k] + dispz[k])
+
+    return ffd_power_strided_rolled_kernel
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--device", default="cuda:0")
@@ -59,11 +124,25 @@ def main(argv=None) -> int:
                 ffd.deform(arg, out=out)
                 err = float(np.abs(out.numpy() - ref).max())
                 t = batch_time(lambda arg=arg: ffd.deform(arg, out=out), sync, calls=20, batches=5)
-                print(
-                    f"n={n:>11,} {kind:15} {label:10} {t * 1e3:8.3f} ms {24 * n / t / 1e9:7,.0f} GB/s "
-                    f"{24 * n / t / copy:5.0%} of copy  max deviation {err:.1e}"
-                )
+                report(n, kind, label, t, err, copy)
+        # the rolled candidate (device control points; n a multiple of 8 here)
+        kernel = rolled_kernel()
+        ffd._offsets_device(cp_dev, host_param=True)  # the power-form coefficients, on the device
+        coeffs = ffd._coeffs
+        nb = n // 8
+        args = [ffd._rest, coeffs, ffd._center32, ffd._axes_inv32, nb, 4, out]
+        launch = lambda: wp.launch(kernel, dim=nb, inputs=args, device=dev)  # noqa: E731
+        launch()
+        err = float(np.abs(out.numpy()[: 8 * nb] - ref[: 8 * nb]).max())
+        report(n, "8 strided rolled", "device cp", batch_time(launch, sync, calls=20, batches=5), err, copy)
     return 0
+
+
+def report(n: int, kind: str, label: str, t: float, err: float, copy: float) -> None:
+    print(
+        f"n={n:>11,} {kind:16} {label:10} {t * 1e3:8.3f} ms {24 * n / t / 1e9:7,.0f} GB/s "
+        f"{24 * n / t / copy:5.0%} of copy  max deviation {err:.1e}"
+    )
 
 
 if __name__ == "__main__":
