@@ -57,12 +57,7 @@ def rolled_kernel():
             rx[k] = x[0]
             ry[k] = x[1]
             rz[k] = x[2]
-        dx = rx - K.vec8(center[0])
-        dy = ry - K.vec8(center[1])
-        dz = rz - K.vec8(center[2])
-        s = axes_inv[0, 0] * dx + axes_inv[0, 1] * dy + axes_inv[0, 2] * dz
-        t = axes_inv[1, 0] * dx + axes_inv[1, 1] * dy + axes_inv[1, 2] * dz
-        u = axes_inv[2, 0] * dx + axes_inv[2, 1] * dy + axes_inv[2, 2] * dz
+        s, t, u = K.centred_lanes(rx, ry, rz, center, axes_inv)
         dispx = K.vec8(0.0)
         dispy = K.vec8(0.0)
         dispz = K.vec8(0.0)

@@ -786,6 +786,19 @@ def power_eval(p: wp.vec3, coeffs: Any) -> wp.vec3:
 
 
 @wp.func
+def centred_lanes(rx: vec8, ry: vec8, rz: vec8, center: wp.vec3, axes_inv: wp.mat33):
+    """The centred lattice coordinates ``(s', t', u') = M^-1 (x - X_c)`` of 8 points given as
+    their x, y and z lanes: three vec8."""
+    dx = rx - vec8(center[0])
+    dy = ry - vec8(center[1])
+    dz = rz - vec8(center[2])
+    s = axes_inv[0, 0] * dx + axes_inv[0, 1] * dy + axes_inv[0, 2] * dz
+    t = axes_inv[1, 0] * dx + axes_inv[1, 1] * dy + axes_inv[1, 2] * dz
+    u = axes_inv[2, 0] * dx + axes_inv[2, 1] * dy + axes_inv[2, 2] * dz
+    return s, t, u
+
+
+@wp.func
 def power_chain8(s: vec8, t: vec8, u: vec8, coeffs: Any):
     """The centred power form's displacement of 8 points at once, lane by lane (the Horner order of
     :func:`ffd_tricubic_power_kernel`; each coefficient is read once for the 8 points): returns the
@@ -844,12 +857,7 @@ def ffd_tricubic_power_block_kernel(
     passes the by-value ``mat64x3`` except during a graph capture."""
     b = wp.tid()
     XT = wp.transpose(rest[b])  # rows: the 8 points' x, y, z
-    dx = XT[0] - vec8(center[0])
-    dy = XT[1] - vec8(center[1])
-    dz = XT[2] - vec8(center[2])
-    s = axes_inv[0, 0] * dx + axes_inv[0, 1] * dy + axes_inv[0, 2] * dz
-    t = axes_inv[1, 0] * dx + axes_inv[1, 1] * dy + axes_inv[1, 2] * dz
-    u = axes_inv[2, 0] * dx + axes_inv[2, 1] * dy + axes_inv[2, 2] * dz
+    s, t, u = centred_lanes(XT[0], XT[1], XT[2], center, axes_inv)
     dispx, dispy, dispz = power_chain8(s, t, u, coeffs)
     points[b] = wp.transpose(wp.matrix_from_rows(XT[0] + dispx, XT[1] + dispy, XT[2] + dispz))
 
@@ -878,12 +886,7 @@ def ffd_tricubic_power_strided_kernel(
         rx[k] = x[0]
         ry[k] = x[1]
         rz[k] = x[2]
-    dx = rx - vec8(center[0])
-    dy = ry - vec8(center[1])
-    dz = rz - vec8(center[2])
-    s = axes_inv[0, 0] * dx + axes_inv[0, 1] * dy + axes_inv[0, 2] * dz
-    t = axes_inv[1, 0] * dx + axes_inv[1, 1] * dy + axes_inv[1, 2] * dz
-    u = axes_inv[2, 0] * dx + axes_inv[2, 1] * dy + axes_inv[2, 2] * dz
+    s, t, u = centred_lanes(rx, ry, rz, center, axes_inv)
     dispx, dispy, dispz = power_chain8(s, t, u, coeffs)
     for k in range(8):
         points[j + k * stride] = wp.vec3(rx[k] + dispx[k], ry[k] + dispy[k], rz[k] + dispz[k])
