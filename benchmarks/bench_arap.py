@@ -291,7 +291,9 @@ def main(argv=None) -> int:
     parser.add_argument("--device", default=None, help="Warp device (default: Warp's default)")
     parser.add_argument("--quick", action="store_true", help="the two survey shapes only")
     parser.add_argument(
-        "--backends", default=None, help="comma-separated: scipy, cholespy, warp (default: those installed)"
+        "--backends",
+        default=None,
+        help="comma-separated: scipy, cholespy, warp, schur (default: scipy and cholespy if installed)",
     )
     parser.add_argument("--iterations", type=int, default=5, help="iterations per timed solve")
     parser.add_argument("--repeats", type=int, default=5, help="timed solves per case (median)")

@@ -59,8 +59,10 @@ for name in "${names[@]}"; do
       timeout 150 python3 benchmarks/bench_ffd.py --device cuda:0 --sizes 1000000,10000000 --numpy-max 1000000 \
         2>&1 | tee "$out/ffd.txt" ;;
     targets-arap)  # the 100k-vertex iteration (Igea, 134k), each backend
-      timeout 150 python3 benchmarks/bench_arap.py --device cuda:0 --cases igea --backends scipy,cholespy,warp \
+      timeout 300 python3 benchmarks/bench_arap.py --device cuda:0 --cases igea --backends scipy,cholespy,schur,warp \
         --repeats 3 2>&1 | tee "$out/arap.txt" ;;
+    tests-solve)  # the CUDA tests of the solves and ARAP (after a change to a device backend)
+      timeout 200 python3 -m pytest -q -k cuda tests/test_linalg.py tests/test_arap.py 2>&1 | tee "$out/tests-solve.txt" ;;
     targets-decompose)  # SSDR 100k x 100 frames x 30 bones (numpy: measured on the CPU, 10k)
       timeout 180 python3 benchmarks/bench_decompose.py --device cuda:0 --sizes 100000 --repeats 1 \
         --baseline-limit 0 2>&1 | tee "$out/decompose.txt" ;;
@@ -72,7 +74,11 @@ for name in "${names[@]}"; do
         2>&1 | tee "$out/skinning.txt" ;;
     probes)  # FFD's device-control-point path with 8 points a thread; shape matching's kernels by mode
       timeout 90 python3 benchmarks/probe_ffd_blocks.py --device cuda:0 --sizes 10000000 2>&1 | tee "$out/probe_ffd.txt"
-      timeout 120 python3 benchmarks/probe_shape_matching_kernels.py --device cuda:0 2>&1 | tee "$out/probe_sm.txt" ;;
+      timeout 150 python3 benchmarks/probe_shape_matching_kernels.py --device cuda:0 --clusters 1000000,125000,15625 \
+        2>&1 | tee "$out/probe_sm.txt" ;;
+    probe-sm)  # shape matching's kernels by mode, 1M particles, three cluster counts
+      timeout 150 python3 benchmarks/probe_shape_matching_kernels.py --device cuda:0 --clusters 1000000,125000,15625 \
+        2>&1 | tee "$out/probe_sm.txt" ;;
     eigen)  # Table 1 on the device (the first run fills the eigenbasis cache: cold eigensolves)
       timeout 200 python3 benchmarks/bench_eigen.py --device cuda:0 --repeats 5 --meshes armadillo-25k 2>&1 | tee "$out/eigen.txt" ;;
     *)

@@ -44,6 +44,13 @@ def main(argv=None) -> int:
     ap.add_argument("--device", default="cuda:0")
     ap.add_argument("--particles", type=int, default=1_000_000)
     ap.add_argument("--steps", type=int, default=20)
+    ap.add_argument(
+        "--clusters",
+        default=None,
+        help="comma-separated lattice cluster counts to sweep (default: one per particle); fewer clusters "
+        "shrink the cluster data a step gathers (132 B a cluster in quadratic mode, 48 B in linear) below "
+        "the L2 cache",
+    )
     args = ap.parse_args(argv)
     import warp as wp
 
@@ -53,19 +60,30 @@ def main(argv=None) -> int:
     if not wp.get_device(args.device).is_cuda:
         ap.error("kernel timing needs a CUDA device")
     pts = grid_points(args.particles)
-    clusters = clusters_for(pts, args.particles)
     vel = 0.1 * np.random.default_rng(0).standard_normal(pts.shape)
-    times = {}
-    for mode in ("linear", "quadratic"):
-        model = wd.ShapeMatching(pts, clusters=clusters, mode=mode, alpha=0.5, beta=0.5, device=args.device)
-        times[mode] = kernel_times(model, model.state(pts, vel), 1.0 / 240.0, args.steps)
-        print(f"{mode}: {model.membership_count:,} memberships, {sum(times[mode].values()):.3f} ms a step")
-        for name, ms in sorted(times[mode].items(), key=lambda kv: -kv[1]):
-            print(f"   {ms:8.3f} ms  {name}")
-    print("quadratic / linear per kernel:")
-    for name, ms in times["quadratic"].items():
-        base = times["linear"].get(name)
-        print(f"   {name}: {ms / base:.2f}x" if base else f"   {name}: (quadratic only)")
+    targets = [int(c) for c in args.clusters.split(",")] if args.clusters else [args.particles]
+    for target in targets:
+        clusters = clusters_for(pts, target)
+        times = {}
+        for mode in ("linear", "quadratic"):
+            model = wd.ShapeMatching(
+                pts, clusters=clusters, mode=mode, alpha=0.5, beta=0.5, device=args.device
+            )
+            times[mode] = kernel_times(model, model.state(pts, vel), 1.0 / 240.0, args.steps)
+            print(
+                f"{mode}: {len(model.clusters):,} clusters, {model.membership_count:,} memberships, "
+                f"{sum(times[mode].values()):.3f} ms a step"
+            )
+            for name, ms in sorted(times[mode].items(), key=lambda kv: -kv[1]):
+                print(f"   {ms:8.3f} ms  {name}")
+        # kernel names end in a hash of their overloads: compare by the name before it
+        base = lambda name: name.rsplit("_", 1)[0]  # noqa: E731
+        linear = {base(k): v for k, v in times["linear"].items()}
+        total = sum(times["quadratic"].values()) / sum(times["linear"].values())
+        print(f"quadratic / linear, {len(model.clusters):,} clusters: {total:.2f}x a step")
+        for name, ms in times["quadratic"].items():
+            ref = linear.get(base(name))
+            print(f"   {base(name)}: {ms / ref:.2f}x" if ref else f"   {name}: (quadratic only)")
     return 0
 
 

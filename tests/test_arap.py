@@ -255,7 +255,7 @@ def test_drag_warm_starts_and_allocates_nothing(monkeypatch):
     assert edge_length_error(mesh, out) == pytest.approx(edge_length_error(mesh, P), rel=0.2)
 
 
-@pytest.mark.parametrize("backend", ["cholespy", "warp"])
+@pytest.mark.parametrize("backend", ["cholespy", "warp", "schur"])
 def test_other_backends_match_scipy(device, backend):
     if backend == "cholespy":
         pytest.importorskip("cholespy")

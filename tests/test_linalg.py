@@ -141,7 +141,7 @@ def test_scipy_orderings_agree():
 
 def test_available_backends_and_registry():
     assert BACKENDS[:1] == ["scipy"] and "warp" in BACKENDS
-    assert set(la.solvers.backend_names()) == {"scipy", "cholespy", "warp"}
+    assert set(la.solvers.backend_names()) == {"scipy", "cholespy", "warp", "schur"}
     assert la.factorize(sp.eye(3)).name == "scipy"
 
 
@@ -358,7 +358,7 @@ def test_factorize_rejects_bad_matrices():
 
 def test_factorize_rejects_bad_backends_and_options():
     with pytest.raises(
-        ValueError, match=r"backend must be one of \['scipy', 'cholespy', 'warp'\], got 'cholmod'"
+        ValueError, match=r"backend must be one of \['scipy', 'cholespy', 'warp', 'schur'\], got 'cholmod'"
     ):
         la.factorize(sp.eye(3), backend="cholmod")
     with pytest.raises(TypeError, match="backend must be a string"):
@@ -504,3 +504,107 @@ def test_option_errors_are_not_blamed_on_the_reduced_matrix():
     Q = -cotmatrix(*icosphere(0))
     with pytest.raises(ValueError, match="^tol must be positive"):
         la.MinQuadWithFixed(Q, [0], backend="warp", device="cpu", tol=-1.0)
+
+
+# ---------------------------------------------------------------------------- Schur complements
+def _mesh_system(subdivisions: int = 3):
+    V, F = icosphere(subdivisions)
+    return V, (-cotmatrix(V, F) + 0.01 * massmatrix(V, F)).tocsr()
+
+
+def test_schur_dissection_partitions_into_uncoupled_leaves():
+    from warpdeform.linalg.schur import dissection
+
+    V, A = _mesh_system(3)
+    parts = dissection(V, A, 100)
+    allidx = np.sort(np.concatenate([S for S, _ in parts]))
+    assert np.array_equal(allidx, np.arange(len(V)))  # every unknown exactly once
+    leaf_of = np.full(len(V), -1)
+    leaves = [S for S, sep in parts if not sep]
+    assert len(leaves) > 4 and max(len(S) for S in leaves) <= 100
+    for d, S in enumerate(leaves):
+        leaf_of[S] = d
+    C = A.tocoo()
+    both = (leaf_of[C.row] >= 0) & (leaf_of[C.col] >= 0)
+    assert np.all(leaf_of[C.row][both] == leaf_of[C.col][both]), "two leaves are coupled"
+    # the separators are a small part of a surface mesh
+    assert 0 < sum(len(S) for S, sep in parts if sep) < 0.5 * len(V)
+
+
+@pytest.mark.parametrize("leaf", ["auto", 40, 300, 100000])
+def test_schur_matches_spsolve_for_every_leaf_size_and_system_count(leaf):
+    V, A = _mesh_system(3)
+    rng = np.random.default_rng(11)
+    fac = la.factorize(A, backend="schur", device="cpu", points=V, leaf=leaf)
+    if leaf == 100000:
+        assert fac.separator_size == 0 and fac.leaf_count == 1
+    else:
+        assert fac.separator_size > 0 and fac.leaf_count > 1
+    for k in (1, 2, 3, 4, 7):
+        b = rng.normal(size=(len(V), k))
+        want = sla.spsolve(A.tocsc(), b).reshape(b.shape)
+        _assert_close(f"leaf {leaf}, k {k}", fac.solve(b), want, 1e-10 * np.abs(want).max())
+
+
+def test_schur_without_points_dissects_the_graph_and_handles_components():
+    V, A = _mesh_system(2)
+    B = sp.block_diag([A, 2.0 * A], format="csr")  # two components: unreachable hop distances
+    fac = la.factorize(B, backend="schur", device="cpu", leaf=50)
+    assert fac.separator_size > 0
+    b = np.random.default_rng(3).normal(size=(B.shape[0], 3))
+    want = sla.spsolve(B.tocsc(), b)
+    _assert_close("two components", fac.solve(b), want, 1e-10 * np.abs(want).max())
+
+
+def test_schur_is_deterministic_and_keeps_warp_arrays_on_device(device):
+    import warp as wp
+
+    V, A = _mesh_system(2)
+    fac = la.factorize(A, backend="schur", device=device, points=V, leaf=64)
+    b = wp.array(np.random.default_rng(5).normal(size=(3, len(V))), dtype=wp.float64, device=device)
+    x1, x2 = wp.empty_like(b), wp.empty_like(b)
+    fac._solve_rows(b, x1)
+    fac._solve_rows(b, x2)
+    assert np.array_equal(x1.numpy(), x2.numpy())  # fixed summation order: the same bits
+    want = sla.spsolve(A.tocsc(), b.numpy().T).T
+    _assert_close("rows", x1.numpy(), want, 1e-10 * np.abs(want).max())
+    xw = fac.solve(wp.array(b.numpy().T.copy(), dtype=wp.float64, device=device))
+    assert is_warp_array(xw) and xw.device == wp.get_device(device)
+
+
+def test_schur_errors_are_named():
+    V, A = _mesh_system(1)
+    with pytest.raises(ValueError, match="leaf must be a positive integer or 'auto'"):
+        la.factorize(A, backend="schur", device="cpu", leaf="big")
+    with pytest.raises(ValueError, match="leaf"):
+        la.factorize(A, backend="schur", device="cpu", leaf=0)
+    with pytest.raises(ValueError, match="points"):
+        la.factorize(A, backend="schur", device="cpu", points=V[:-1])
+    with pytest.raises(ValueError, match=r"needs [\d,]+ dense float64 entries .*max_entries"):
+        la.factorize(A, backend="schur", device="cpu", max_entries=100)
+    # positive diagonal, indefinite: a leaf block or the Schur complement has no Cholesky factor
+    M = sp.csr_matrix(np.array([[1.0, 2.0], [2.0, 1.0]]))
+    with pytest.raises(la.FactorizationError, match="not positive definite: the Cholesky factorization"):
+        la.factorize(M, backend="schur", device="cpu")
+    big = sp.kron(sp.eye(40), M, format="csr") + sp.diags(np.full(80, 1e-3))  # indefinite blocks
+    with pytest.raises(la.FactorizationError, match="not positive definite"):
+        la.factorize(
+            big, backend="schur", device="cpu", points=np.random.default_rng(0).normal(size=(80, 3)), leaf=8
+        )
+
+
+def test_schur_on_a_real_mesh_matches_superlu(assets):
+    """The cheburashka (6.7k vertices): the fixed-value system of a mesh from the wild."""
+    from warpdeform.geometry.mesh import Mesh
+
+    mesh = Mesh.load(assets / "meshes" / "libigl" / "cheburashka.off")
+    V, F = mesh.vertices, mesh.faces
+    fixed = np.flatnonzero(V[:, 1] < np.percentile(V[:, 1], 5))
+    Q = -cotmatrix(V, F)
+    free = np.setdiff1d(np.arange(len(V)), fixed)
+    A = Q[free][:, free].tocsr()
+    fac = la.factorize(A, backend="schur", device="cpu", points=V[free])
+    assert fac.leaf_count > 1 and fac.separator_size > 0
+    b = np.random.default_rng(8).normal(size=(len(free), 3))
+    want = sla.spsolve(A.tocsc(), b)
+    _assert_close("cheburashka", fac.solve(b), want, 1e-9 * np.abs(want).max())

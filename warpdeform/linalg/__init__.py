@@ -1,5 +1,5 @@
 """Prefactored sparse linear solves and fixed-value quadratic minimization, behind one interface
-with several backends (scipy, cholespy, Warp CG)."""
+with several backends (scipy, cholespy, Warp CG, dense Schur complements on a Warp device)."""
 
 from ..core.lazy import lazy_exports
 
@@ -13,8 +13,9 @@ __all__, __getattr__, __dir__ = lazy_exports(
         "factorize": "solvers",
         "available_backends": "solvers",
         "register_backend": "solvers",
+        "SchurComplement": "schur",
         "MinQuadWithFixed": "quadratic",
         "min_quad_with_fixed": "quadratic",
     },
-    submodules=("solvers", "quadratic", "checks"),
+    submodules=("solvers", "quadratic", "checks", "schur"),
 )

@@ -669,3 +669,7 @@ def factorize(
     if check_singular:
         C.check_components("A", M, np.zeros(0, dtype=np.int64))
     return _factorize_checked(M, cls.name, "A", options)
+
+
+# the backends of their own modules register on import
+from . import schur as _schur  # noqa: E402, F401

@@ -215,16 +215,20 @@ class _GlobalSolve:
     - ``"cholespy"``: CHOLMOD on the CPU (numpy views); on CUDA its triangular solves run on the
       device arrays (no host copy).
     - ``"warp"``: Warp's CG on the device, warm-started from the previous solution.
+    - ``"schur"``: dense Schur complements over a dissection of the free vertices
+      (:mod:`warpdeform.linalg.schur`), on the device: no triangular solves, no host copy.
     """
 
-    def __init__(self, Q: Any, backend: str, rhs: Any, solution: Any):
+    def __init__(self, Q: Any, backend: str, rhs: Any, solution: Any, points: Any = None):
         self.backend = backend
         self.device = rhs.device
         self.rhs = rhs
         self.solution = solution
-        on_device = backend == "warp" or (backend == "cholespy" and self.device.is_cuda)
-        self._fac = factorize(Q, backend, ordering="natural", device=self.device if on_device else None)
-        if self.device.is_cpu and backend != "warp":
+        on_device = backend in ("warp", "schur") or (backend == "cholespy" and self.device.is_cuda)
+        self._fac = factorize(
+            Q, backend, ordering="natural", device=self.device if on_device else None, points=points
+        )
+        if self.device.is_cpu and backend not in ("warp", "schur"):
             self._b, self._x = rhs.numpy(), solution.numpy()  # views of the CPU arrays
         else:
             self._b, self._x = rhs, solution
@@ -258,7 +262,12 @@ class ARAP:
             solution back), ``"cholespy"`` (CHOLMOD on the CPU; on CUDA cholespy's solver works on
             the device arrays, so the whole iteration stays on the GPU) or ``"warp"`` (Warp's
             conjugate gradients on the device, warm-started from the previous solve; slow on the
-            CPU device). Only energies (and Anderson's small least-squares system) reach the host.
+            CPU device) or ``"schur"`` (a direct solve by dense Schur complements over a dissection
+            of the mesh, :mod:`warpdeform.linalg.schur`: its kernels read a few GB per solve at
+            100k vertices at the GPU's bandwidth, with no chain of dependent rows; the fastest
+            choice on a GPU up to a few hundred thousand free vertices; slow on the CPU device,
+            and its precompute, a dense inverse of the separator's Schur complement, takes
+            seconds to minutes). Only energies (and Anderson's small least-squares system) reach the host.
         device: Warp device of the local step and the right-hand side (``None``: Warp's default).
 
     Attributes:
@@ -523,7 +532,9 @@ class ARAP:
             if m
             else None
         )
-        self._solve = _GlobalSolve(self._Q_free, self.backend, self._rhs, self._solution) if m else None
+        self._solve = (
+            _GlobalSolve(self._Q_free, self.backend, self._rhs, self._solution, rest[free]) if m else None
+        )
         self._checker: _CellRotations | None = None
         self.last_energies = np.zeros(0)
         self.last_initial_energy = float("nan")

@@ -47,7 +47,7 @@ __all__ = ["LaplacianEditing", "laplacian_edit", "edge_length_error"]
 
 WEIGHTS = ("cotan", "uniform")
 ROTATIONS = (None, "alternating", "linearized")
-BACKENDS = ("scipy", "cholespy", "warp")
+BACKENDS = ("scipy", "cholespy", "warp", "schur")
 _SHOWN = 8  # indices named in an error message
 
 
@@ -235,14 +235,11 @@ def nested_dissection(points: np.ndarray, A: Any, *, leaf: int | None = None) ->
     import scipy.sparse as sp
 
     from ..core.sparse import superlu
+    from ..linalg.schur import dissection
 
     A = sp.csr_matrix(A)
     m = A.shape[0]
     leaf = max(64, m // 16) if leaf is None else int(leaf)
-    indptr, indices = A.indptr, A.indices
-    deg = np.diff(indptr)
-    upper = np.zeros(m, dtype=bool)
-    out: list[np.ndarray] = []
 
     def part_order(S: np.ndarray) -> np.ndarray:
         if len(S) <= 64:
@@ -252,33 +249,7 @@ def nested_dissection(points: np.ndarray, A: Any, *, leaf: int | None = None) ->
         except RuntimeError:  # a singular part (A itself is then singular): keep the order
             return S
 
-    stack: list[tuple[np.ndarray, bool]] = [(np.arange(m), False)]
-    # iterative post-order: (set, expanded); a separator is emitted after both of its halves
-    while stack:
-        S, done = stack.pop()
-        if done:
-            out.append(S)
-            continue
-        if len(S) <= leaf:
-            out.append(part_order(S))
-            continue
-        x = points[S, int(np.argmax(np.ptp(points[S], axis=0)))]
-        hi = x > np.median(x)
-        if hi.all() or not hi.any():
-            out.append(part_order(S))
-            continue
-        lower, higher = S[~hi], S[hi]
-        upper[higher] = True
-        cnt = deg[lower]
-        first = np.repeat(indptr[lower], cnt)
-        step = np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-        touching = upper[indices[first + step]]
-        upper[higher] = False
-        on_cut = np.zeros(len(lower), dtype=bool)
-        on_cut[np.repeat(np.arange(len(lower)), cnt)[touching]] = True
-        stack.append((lower[on_cut], True))  # popped last: the separator comes after both halves
-        stack.append((higher, False))
-        stack.append((lower[~on_cut], False))
+    out = [S if separator else part_order(S) for S, separator in dissection(points, A, leaf)]
     return np.concatenate(out) if out else np.zeros(0, dtype=np.int64)
 
 
@@ -294,14 +265,19 @@ def check_backend(backend: Any) -> str:
     return backend
 
 
-def factorize(A: Any, backend: str, *, ordering: str = "colamd", device: Any = None) -> Any:
+def factorize(
+    A: Any, backend: str, *, ordering: str = "colamd", device: Any = None, points: Any = None
+) -> Any:
     """Prefactored solve of the SPD matrix ``A`` through :func:`warpdeform.linalg.factorize`.
 
     Args:
         ordering: ``"natural"`` when ``A`` is already in a fill-reducing order
             (:func:`nested_dissection`): SuperLU keeps it (``permc_spec="NATURAL"``); otherwise
             the backend's default. cholespy's CHOLMOD orders by itself either way.
-        device: the device of the ``"cholespy"`` (CUDA solves) and ``"warp"`` (CG) backends.
+        device: the device of the ``"cholespy"`` (CUDA solves), ``"warp"`` (CG) and ``"schur"``
+            (dense Schur complements) backends.
+        points: ``(m, 3)`` positions of the unknowns, which ``"schur"`` dissects (``None``: it
+            dissects the sparsity graph).
     """
     from ..linalg import factorize as linalg_factorize
 
@@ -310,8 +286,10 @@ def factorize(A: Any, backend: str, *, ordering: str = "colamd", device: Any = N
         options["definite"] = True  # SPD: diagonal pivots, no row exchanges
         if ordering == "natural":
             options["permc_spec"] = "NATURAL"
-    if backend in ("cholespy", "warp") and device is not None:
+    if backend in ("cholespy", "warp", "schur") and device is not None:
         options["device"] = device
+    if backend == "schur" and points is not None:
+        options["points"] = points
     # the components were checked against the constraints already (check_components)
     return linalg_factorize(A, backend=backend, check_singular=False, **options)
 
