@@ -79,6 +79,13 @@ for name in "${names[@]}"; do
     probe-sm)  # shape matching's kernels by mode, 1M particles, three cluster counts
       timeout 150 python3 benchmarks/probe_shape_matching_kernels.py --device cuda:0 --clusters 1000000,125000,15625 \
         2>&1 | tee "$out/probe_sm.txt" ;;
+    ncu-ffd)  # Nsight Compute on FFD's 10M-point kernels: the by-value one-point kernel, then the strided one
+      for k in ffd_tricubic_power_kernel ffd_tricubic_power_strided_kernel; do
+        timeout 200 ncu --clock-control none -k "regex:$k" --launch-skip 3 --launch-count 1 \
+          --section SpeedOfLight --section LaunchStats --section Occupancy --section WarpStateStats \
+          --section SchedulerStats --section ComputeWorkloadAnalysis --section MemoryWorkloadAnalysis \
+          python3 benchmarks/probe_ffd_blocks.py --device cuda:0 --sizes 10000000 2>&1 | tee "$out/ncu-$k.txt"
+      done ;;
     eigen)  # Table 1 on the device (the first run fills the eigenbasis cache: cold eigensolves)
       timeout 200 python3 benchmarks/bench_eigen.py --device cuda:0 --repeats 5 --meshes armadillo-25k 2>&1 | tee "$out/eigen.txt" ;;
     *)

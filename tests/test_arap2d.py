@@ -121,10 +121,14 @@ def test_uniform_scaling_is_exact_in_step_one_only():
     deformer = ARAP2D(V, F, h, device="cpu")
     x1 = deformer.solve(target[h], scale_adjust=False)
     assert np.allclose(x1, target, atol=1e-9), report(x1, target)
-    assert deformer.energies(x1)[0] < 1e-18
+    # E1 = x^T G x vanishes up to the rounding of the quadratic form (about eps |G| |x|^2);
+    # a deformation that is not a similarity (x2 below) has an E1 many orders above it
+    floor = 1e-14 * float(np.sum(x1**2)) * abs(deformer._G).sum(axis=1).max()
+    assert deformer.energies(x1)[0] < floor
     # step 2 restores the rest size between the handles: the interior is not a scaled copy
     x2 = deformer.solve(target[h])
     assert np.abs(x2 - target).max() > 0.05
+    assert deformer.energies(x2)[0] > 1e6 * floor
 
 
 def test_bend_keeps_edge_lengths_with_scale_adjustment():
