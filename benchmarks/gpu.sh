@@ -80,6 +80,9 @@ for name in "${names[@]}"; do
       timeout 150 python3 benchmarks/probe_shape_matching_kernels.py --device cuda:0 --clusters 1000000,125000,15625 \
         2>&1 | tee "$out/probe_sm.txt" ;;
     ncu-ffd)  # Nsight Compute on FFD's 10M-point kernels: the by-value one-point kernel, then the strided one
+      for c in "$HOME"/kcache/*/wp_warpdeform.kernels.space.ffd_*/*.cubin; do
+        cuobjdump --dump-sass "$c" > "$out/ffd-sass.txt" 2>&1
+      done
       for k in ffd_tricubic_power_kernel ffd_tricubic_power_strided_kernel; do
         timeout 200 ncu --clock-control none -k "regex:$k" --launch-skip 3 --launch-count 1 \
           --section SpeedOfLight --section LaunchStats --section Occupancy --section WarpStateStats \
