@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -28,64 +29,76 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from _common import batch_time, copy_bandwidth  # noqa: E402
 
 
-def rolled_kernel():
-    """A candidate for the device-control-point path, timed beside the library's kernels: the
-    strided 8-points-a-thread evaluation with the outer Horner loop kept rolled (a runtime trip
-    count), so that the compiler cannot hoist all 192 coefficient loads. ptxas for sm_90 gives the
-    library's array-coefficient kernels 128 (one point) and 254 (8 strided) registers against 32
-    for the by-value one-point kernel: a quarter and an eighth of the occupancy. Every point is
-    taken as inside (this probe's points are)."""
+def strided_lanes_kernel(lanes: int):
+    """A candidate timed beside the library's kernels: ``ffd_tricubic_power_strided_kernel`` with
+    ``lanes`` points a thread (thread j takes the points j + k n/lanes) instead of 8. Why: Nsight
+    Compute found the by-value one-point kernel issue-bound (89.6% of the issue slots) with 136 of
+    its 362 instructions a warp spent loading coefficients (ULDC, LDC), which a thread of several
+    points shares, while the 8-point kernel's 209 registers cut the occupancy to 12.5%. Every
+    point is taken as inside (this probe's points are). Returns the by-value and the array
+    overloads."""
     import warp as wp
     from warpdeform.kernels.space import ffd as K
 
+    vec = wp.types.vector(length=lanes, dtype=wp.float32)
+
+    rows = wp.types.matrix(shape=(3, lanes), dtype=wp.float32)
+
+    @wp.func
+    def chain(s: vec, t: vec, u: vec, coeffs: Any):
+        # the library's power_chain8 for ``lanes`` lanes, the x, y, z chains as rows of a matrix
+        d = rows()
+        for a0 in range(4):
+            y = rows()
+            for b0 in range(4):
+                k = (3 - a0) * 16 + (3 - b0) * 4
+                for e in range(3):
+                    z = vec(coeffs[k + 3][e])
+                    for c0 in range(3):
+                        z = wp.cw_mul(z, u) + vec(coeffs[k + 2 - c0][e])
+                    if b0 == 0:
+                        y[e] = z
+                    else:
+                        y[e] = wp.cw_mul(y[e], t) + z
+            for e in range(3):
+                if a0 == 0:
+                    d[e] = y[e]
+                else:
+                    d[e] = wp.cw_mul(d[e], s) + y[e]
+        return d
+
     @wp.kernel(enable_backward=False, module="unique")
-    def ffd_power_strided_rolled_kernel(
+    def ffd_power_strided_lanes_kernel(
         rest: wp.array(dtype=wp.vec3),
-        coeffs: wp.array(dtype=wp.vec3),
+        coeffs: Any,
         center: wp.vec3,
         axes_inv: wp.mat33,
         stride: int,
-        outer: int,
         points: wp.array(dtype=wp.vec3),
     ):
         j = wp.tid()
-        rx = K.vec8(0.0)
-        ry = K.vec8(0.0)
-        rz = K.vec8(0.0)
-        for k in range(8):
+        rx = vec(0.0)
+        ry = vec(0.0)
+        rz = vec(0.0)
+        for k in range(lanes):
             x = rest[j + k * stride]
             rx[k] = x[0]
             ry[k] = x[1]
             rz[k] = x[2]
-        s, t, u = K.centred_lanes(rx, ry, rz, center, axes_inv)
-        dispx = K.vec8(0.0)
-        dispy = K.vec8(0.0)
-        dispz = K.vec8(0.0)
-        for a0 in range(outer):  # 4 at run time: not unrolled
-            Yx = K.vec8(0.0)
-            Yy = K.vec8(0.0)
-            Yz = K.vec8(0.0)
-            for b0 in range(4):
-                k0 = (3 - a0) * 16 + (3 - b0) * 4
-                c = coeffs[k0 + 3]
-                Zx = K.vec8(c[0])
-                Zy = K.vec8(c[1])
-                Zz = K.vec8(c[2])
-                for c0 in range(3):
-                    c = coeffs[k0 + 2 - c0]
-                    Zx = K.horner8(Zx, u, c[0])
-                    Zy = K.horner8(Zy, u, c[1])
-                    Zz = K.horner8(Zz, u, c[2])
-                Yx = wp.cw_mul(Yx, t) + Zx
-                Yy = wp.cw_mul(Yy, t) + Zy
-                Yz = wp.cw_mul(Yz, t) + Zz
-            dispx = wp.cw_mul(dispx, s) + Yx
-            dispy = wp.cw_mul(dispy, s) + Yy
-            dispz = wp.cw_mul(dispz, s) + Yz
-        for k in range(8):
-            points[j + k * stride] = wp.vec3(rx[k] + dispx[k], ry[k] + dispy[k], rz[k] + dispz[k])
+        dx = rx - vec(center[0])
+        dy = ry - vec(center[1])
+        dz = rz - vec(center[2])
+        s = axes_inv[0, 0] * dx + axes_inv[0, 1] * dy + axes_inv[0, 2] * dz
+        t = axes_inv[1, 0] * dx + axes_inv[1, 1] * dy + axes_inv[1, 2] * dz
+        u = axes_inv[2, 0] * dx + axes_inv[2, 1] * dy + axes_inv[2, 2] * dz
+        d = chain(s, t, u, coeffs)
+        for k in range(lanes):
+            points[j + k * stride] = wp.vec3(rx[k] + d[0, k], ry[k] + d[1, k], rz[k] + d[2, k])
 
-    return ffd_power_strided_rolled_kernel
+    return (
+        wp.overload(ffd_power_strided_lanes_kernel, {"coeffs": K.mat64x3}),
+        wp.overload(ffd_power_strided_lanes_kernel, {"coeffs": wp.array(dtype=wp.vec3)}),
+    )
 
 
 def main(argv=None) -> int:
@@ -120,16 +133,23 @@ def main(argv=None) -> int:
                 err = float(np.abs(out.numpy() - ref).max())
                 t = batch_time(lambda arg=arg: ffd.deform(arg, out=out), sync, calls=20, batches=5)
                 report(n, kind, label, t, err, copy)
-        # the rolled candidate (device control points; n a multiple of 8 here)
-        kernel = rolled_kernel()
-        ffd._offsets_device(cp_dev, host_param=True)  # the power-form coefficients, on the device
-        coeffs = ffd._coeffs
-        nb = n // 8
-        args = [ffd._rest, coeffs, ffd._center32, ffd._axes_inv32, nb, 4, out]
-        launch = lambda: wp.launch(kernel, dim=nb, inputs=args, device=dev)  # noqa: E731
-        launch()
-        err = float(np.abs(out.numpy()[: 8 * nb] - ref[: 8 * nb]).max())
-        report(n, "8 strided rolled", "device cp", batch_time(launch, sync, calls=20, batches=5), err, copy)
+        # the candidates: 2 and 4 points a thread (n a multiple of 4 here)
+        for lanes in (2, 4):
+            by_value, by_array = strided_lanes_kernel(lanes)
+            nb = n // lanes
+            for label, kernel, arg in (("host cp", by_value, cp), ("device cp", by_array, cp_dev)):
+                coeffs = ffd._offsets_device(arg, host_param=True)
+                if label == "device cp":  # the power-form coefficients computed on the device
+                    coeffs = ffd._coeffs
+                args = [ffd._rest, coeffs, ffd._center32, ffd._axes_inv32, nb, out]
+
+                def launch(kernel=kernel, args=args, nb=nb):
+                    wp.launch(kernel, dim=nb, inputs=args, device=dev)
+
+                launch()
+                err = float(np.abs(out.numpy()[: lanes * nb] - ref[: lanes * nb]).max())
+                t = batch_time(launch, sync, calls=20, batches=5)
+                report(n, f"{lanes} strided (cand.)", label, t, err, copy)
     return 0
 
 
