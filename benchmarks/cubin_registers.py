@@ -2,17 +2,29 @@
 read from each kernel's ELF ``.nv.info`` attributes (what ptxas decided): occupancy facts without a
 GPU, for the kernels ``benchmarks/gpu_aot.py`` compiled here.
 
-    python benchmarks/cubin_registers.py [CACHE_DIR] [--match ffd_tricubic]
+    python benchmarks/cubin_registers.py [CACHE_DIR] [--match ffd_tricubic] [--sass]
 
 Prints one line per forward kernel: its module, name, registers and stack frame bytes (a frame
 above zero in a kernel that declares no local arrays means spills). On an sm_90 SM, 65,536
 registers are shared by the resident threads: 32 registers allow all 2,048, 128 allow 512.
+
+``--sass`` adds each kernel's static instruction mix (its SASS, every instruction once, branches
+not weighted), through ``cuobjdump --dump-sass``: for an issue-bound kernel the count per element
+is what to cut (FFD's one-point kernel, measured issue-bound by Nsight Compute, spends 136 of its
+instructions on constant loads, ``ULDC``/``LDC``). cuobjdump and the nvdisasm it calls come as
+small PyPI wheels (``pip install nvidia-cuda-cuobjdump nvidia-cuda-nvdisasm``); the script finds
+them on the PATH or in those packages.
 """
 
 from __future__ import annotations
 
 import argparse
+import collections
+import os
+import re
+import shutil
 import struct
+import subprocess
 from pathlib import Path
 
 EIATTR_FRAME_SIZE = 0x11
@@ -56,13 +68,52 @@ def kernel_resources(cubin: bytes) -> dict[str, dict[str, int]]:
     return out
 
 
+def _tool(name: str) -> str | None:
+    """``name`` on the PATH, else in the ``nvidia-cuda-<name>`` wheel's ``bin``."""
+    found = shutil.which(name)
+    if found:
+        return found
+    try:
+        import nvidia
+    except ImportError:
+        return None
+    for root in getattr(nvidia, "__path__", []):
+        for cand in Path(root).glob(f"*/bin/{name}"):
+            if not os.access(cand, os.X_OK):
+                cand.chmod(0o755)  # wheels may drop the executable bit
+            return str(cand)
+    return None
+
+
+def instruction_mix(cubin: Path) -> dict[str, collections.Counter]:
+    """``{kernel symbol: Counter(opcode -> count)}`` of the SASS in ``cubin`` (needs cuobjdump and
+    nvdisasm)."""
+    cuobjdump, nvdisasm = _tool("cuobjdump"), _tool("nvdisasm")
+    if cuobjdump is None or nvdisasm is None:
+        raise SystemExit(
+            "--sass needs cuobjdump and nvdisasm: pip install nvidia-cuda-cuobjdump nvidia-cuda-nvdisasm"
+        )
+    env = dict(os.environ, PATH=f"{Path(nvdisasm).parent}{os.pathsep}{os.environ.get('PATH', '')}")
+    text = subprocess.run(
+        [cuobjdump, "--dump-sass", str(cubin)], capture_output=True, text=True, env=env
+    ).stdout
+    out = {}
+    for symbol, body in re.findall(r"Function : (\S+)\n(.*?)(?=\n\s+Function : |\Z)", text, re.S):
+        out[symbol] = collections.Counter(
+            re.findall(r"/\*[0-9a-f]{4}\*/\s+(?:@!?U?P[0-9T] )?([A-Z0-9_]+)", body)
+        )
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("cache_dir", nargs="?", default=".gpu/kcache")
     ap.add_argument("--match", default="", help="only kernels whose name contains this")
+    ap.add_argument("--sass", action="store_true", help="also each kernel's static instruction mix")
     args = ap.parse_args(argv)
     for path in sorted(Path(args.cache_dir).rglob("*.cubin")):
         module = path.parent.name.removeprefix("wp_").rsplit("_", 1)[0]
+        mix = instruction_mix(path) if args.sass else {}
         for symbol, res in sorted(kernel_resources(path.read_bytes()).items()):
             if "_cuda_kernel_forward" not in symbol or args.match not in symbol:
                 continue
@@ -70,6 +121,10 @@ def main(argv=None) -> int:
             print(
                 f"{module:42} {name:60} {res.get('registers', 0):4d} registers {res.get('frame', 0):6d} B frame"
             )
+            if symbol in mix:
+                ops = mix[symbol]
+                top = ", ".join(f"{op} {k}" for op, k in ops.most_common(10))
+                print(f"{'':42} {sum(ops.values()):6d} instructions: {top}")
     return 0
 
 
