@@ -759,10 +759,13 @@ vec8 = wp.types.vector(length=POWER_BLOCK, dtype=wp.float32)
 mat8x3 = wp.types.matrix(shape=(POWER_BLOCK, 3), dtype=wp.float32)
 
 
+vec4 = wp.types.vector(length=4, dtype=wp.float32)
+
+
 @wp.func
-def horner8(acc: vec8, x: vec8, c: float) -> vec8:
-    """acc * x + c, lane by lane."""
-    return wp.cw_mul(acc, x) + vec8(c)
+def horner_lanes(acc: Any, x: Any, c: float):
+    """acc * x + c, lane by lane (any lane vector type: vec8 on the CPU, vec4 or vec8 on CUDA)."""
+    return wp.cw_mul(acc, x) + type(acc)(c)
 
 
 @wp.func
@@ -786,12 +789,12 @@ def power_eval(p: wp.vec3, coeffs: Any) -> wp.vec3:
 
 
 @wp.func
-def centred_lanes(rx: vec8, ry: vec8, rz: vec8, center: wp.vec3, axes_inv: wp.mat33):
-    """The centred lattice coordinates ``(s', t', u') = M^-1 (x - X_c)`` of 8 points given as
-    their x, y and z lanes: three vec8."""
-    dx = rx - vec8(center[0])
-    dy = ry - vec8(center[1])
-    dz = rz - vec8(center[2])
+def centred_lanes(rx: Any, ry: Any, rz: Any, center: wp.vec3, axes_inv: wp.mat33):
+    """The centred lattice coordinates ``(s', t', u') = M^-1 (x - X_c)`` of a group of points
+    given as their x, y and z lanes (three lane vectors, e.g. vec8)."""
+    dx = rx - type(rx)(center[0])
+    dy = ry - type(ry)(center[1])
+    dz = rz - type(rz)(center[2])
     s = axes_inv[0, 0] * dx + axes_inv[0, 1] * dy + axes_inv[0, 2] * dz
     t = axes_inv[1, 0] * dx + axes_inv[1, 1] * dy + axes_inv[1, 2] * dz
     u = axes_inv[2, 0] * dx + axes_inv[2, 1] * dy + axes_inv[2, 2] * dz
@@ -799,28 +802,29 @@ def centred_lanes(rx: vec8, ry: vec8, rz: vec8, center: wp.vec3, axes_inv: wp.ma
 
 
 @wp.func
-def power_chain8(s: vec8, t: vec8, u: vec8, coeffs: Any):
-    """The centred power form's displacement of 8 points at once, lane by lane (the Horner order of
-    :func:`ffd_tricubic_power_kernel`; each coefficient is read once for the 8 points): returns the
-    x, y and z components as three vec8."""
-    dispx = vec8(0.0)
-    dispy = vec8(0.0)
-    dispz = vec8(0.0)
+def power_chain(s: Any, t: Any, u: Any, coeffs: Any):
+    """The centred power form's displacement of a group of points at once, lane by lane (the Horner
+    order of :func:`ffd_tricubic_power_kernel`; each coefficient is read once for the group; the
+    lanes are those of ``s``, ``t``, ``u``: vec8 or vec4): returns the x, y and z components as
+    three lane vectors."""
+    dispx = type(s)(0.0)
+    dispy = type(s)(0.0)
+    dispz = type(s)(0.0)
     for a0 in range(4):
-        Yx = vec8(0.0)
-        Yy = vec8(0.0)
-        Yz = vec8(0.0)
+        Yx = type(s)(0.0)
+        Yy = type(s)(0.0)
+        Yz = type(s)(0.0)
         for b0 in range(4):
             k = (3 - a0) * 16 + (3 - b0) * 4
             c = coeffs[k + 3]
-            Zx = vec8(c[0])
-            Zy = vec8(c[1])
-            Zz = vec8(c[2])
+            Zx = type(s)(c[0])
+            Zy = type(s)(c[1])
+            Zz = type(s)(c[2])
             for c0 in range(3):
                 c = coeffs[k + 2 - c0]
-                Zx = horner8(Zx, u, c[0])
-                Zy = horner8(Zy, u, c[1])
-                Zz = horner8(Zz, u, c[2])
+                Zx = horner_lanes(Zx, u, c[0])
+                Zy = horner_lanes(Zy, u, c[1])
+                Zz = horner_lanes(Zz, u, c[2])
             if b0 == 0:  # unrolled: a compile-time choice, no branch
                 Yx = Zx
                 Yy = Zy
@@ -858,7 +862,7 @@ def ffd_tricubic_power_block_kernel(
     b = wp.tid()
     XT = wp.transpose(rest[b])  # rows: the 8 points' x, y, z
     s, t, u = centred_lanes(XT[0], XT[1], XT[2], center, axes_inv)
-    dispx, dispy, dispz = power_chain8(s, t, u, coeffs)
+    dispx, dispy, dispz = power_chain(s, t, u, coeffs)
     points[b] = wp.transpose(wp.matrix_from_rows(XT[0] + dispx, XT[1] + dispy, XT[2] + dispz))
 
 
@@ -887,9 +891,70 @@ def ffd_tricubic_power_strided_kernel(
         ry[k] = x[1]
         rz[k] = x[2]
     s, t, u = centred_lanes(rx, ry, rz, center, axes_inv)
-    dispx, dispy, dispz = power_chain8(s, t, u, coeffs)
+    dispx, dispy, dispz = power_chain(s, t, u, coeffs)
     for k in range(8):
         points[j + k * stride] = wp.vec3(rx[k] + dispx[k], ry[k] + dispy[k], rz[k] + dispz[k])
+
+
+mat34 = wp.types.matrix(shape=(3, 4), dtype=wp.float32)
+
+
+@wp.func
+def power_rows4(s: vec4, t: vec4, u: vec4, coeffs: Any) -> mat34:
+    """:func:`power_chain` for 4 lanes with the x, y and z chains as the rows of a 3x4 matrix, one
+    component's Horner steps after the other: the same arithmetic in another order, which ptxas
+    schedules into 96 registers and 298 instructions a point by value (the interleaved order of
+    :func:`power_chain`: 125 and 314; sm_90, Warp 1.20.1, ``cubin_registers.py --sass``)."""
+    d = mat34()
+    for a0 in range(4):
+        y = mat34()
+        for b0 in range(4):
+            k = (3 - a0) * 16 + (3 - b0) * 4
+            for e in range(3):
+                z = vec4(coeffs[k + 3][e])
+                for c0 in range(3):
+                    z = wp.cw_mul(z, u) + vec4(coeffs[k + 2 - c0][e])
+                if b0 == 0:
+                    y[e] = z
+                else:
+                    y[e] = wp.cw_mul(y[e], t) + z
+        for e in range(3):
+            if a0 == 0:
+                d[e] = y[e]
+            else:
+                d[e] = wp.cw_mul(d[e], s) + y[e]
+    return d
+
+
+@wp.kernel(enable_backward=False)
+def ffd_tricubic_power_strided4_kernel(
+    rest: wp.array(dtype=wp.vec3),
+    coeffs: Any,
+    center: wp.vec3,
+    axes_inv: wp.mat33,
+    stride: int,
+    # outputs
+    points: wp.array(dtype=wp.vec3),
+):
+    """:func:`ffd_tricubic_power_strided_kernel` with 4 points a thread (the points ``j + k *
+    stride``, k = 0..3): the CUDA path for coefficients by value. Measured on an H100 at 10M
+    points (``probe_ffd_blocks.py``, 2026-12-22): 0.123 ms against 0.135 for one point a thread,
+    which Nsight Compute found issue-bound, 136 of its 362 instructions a warp being constant
+    loads that 4 points now share; 8 points a thread need 209 registers (0.145 ms). Every point is
+    taken as inside; :func:`ffd_power_outside_kernel` redoes the rest."""
+    j = wp.tid()
+    rx = vec4(0.0)
+    ry = vec4(0.0)
+    rz = vec4(0.0)
+    for k in range(4):
+        x = rest[j + k * stride]
+        rx[k] = x[0]
+        ry[k] = x[1]
+        rz[k] = x[2]
+    s, t, u = centred_lanes(rx, ry, rz, center, axes_inv)
+    d = power_rows4(s, t, u, coeffs)
+    for k in range(4):
+        points[j + k * stride] = wp.vec3(rx[k] + d[0, k], ry[k] + d[1, k], rz[k] + d[2, k])
 
 
 @wp.kernel(enable_backward=False)
@@ -925,5 +990,9 @@ FFD_POWER_BLOCK_ARRAY = wp.overload(ffd_tricubic_power_block_kernel, {"coeffs": 
 FFD_POWER_BLOCK_PARAM = wp.overload(ffd_tricubic_power_block_kernel, {"coeffs": mat64x3})
 FFD_POWER_STRIDED_ARRAY = wp.overload(ffd_tricubic_power_strided_kernel, {"coeffs": wp.array(dtype=wp.vec3)})
 FFD_POWER_STRIDED_PARAM = wp.overload(ffd_tricubic_power_strided_kernel, {"coeffs": mat64x3})
+FFD_POWER_STRIDED4_PARAM = wp.overload(ffd_tricubic_power_strided4_kernel, {"coeffs": mat64x3})
+FFD_POWER_STRIDED4_ARRAY = wp.overload(
+    ffd_tricubic_power_strided4_kernel, {"coeffs": wp.array(dtype=wp.vec3)}
+)
 FFD_POWER_OUTSIDE_ARRAY = wp.overload(ffd_power_outside_kernel, {"coeffs": wp.array(dtype=wp.vec3)})
 FFD_POWER_OUTSIDE_PARAM = wp.overload(ffd_power_outside_kernel, {"coeffs": mat64x3})

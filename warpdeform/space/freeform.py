@@ -585,15 +585,16 @@ class FFD:
         self._normals_in: Any = None  # allocated on the first call with normals, then reused
         self._normals_out: Any = None
         self._coords_host: np.ndarray | None = None  # read back on the first fit
-        self._outside_blocks: Any = None  # CPU power form: the points it redoes (see _launch_blocks)
-        # The 8-points-a-thread kernels on CUDA: None = for device control points only (their 192
-        # coefficient floats are global loads, shared by 8 points: 0.413 -> 0.247 ms at 10M points
-        # on an H200), not for the by-value path, whose constant-bank operands the one-point
-        # kernel reads faster (0.133 against 0.188 ms); True / False force either
-        # (benchmarks/probe_ffd_blocks.py)
+        # the power form's points that the block kernels redo, by points a thread (see _launch_blocks)
+        self._outside_blocks: dict[int, Any] = {}
+        # The several-points-a-thread kernels on CUDA: None = always (device control points: 192
+        # coefficient floats of global loads shared by 8 points, 0.416 -> 0.202 ms at 10M points on
+        # an H100; by value: constant loads shared by 4 points, 0.135 -> 0.123 ms); False forces
+        # the one-point kernel (benchmarks/probe_ffd_blocks.py)
         self._blocks_on_device: bool | None = None
-        # their layout for device control points: None = strided on CUDA (thread j takes points
-        # j + k n/8: coalesced), the CPU's 8 consecutive rows elsewhere; "rows" / "strided" force
+        # their layout: None = on CUDA strided (thread j takes the points j + k n/L: coalesced), 4
+        # points a thread by value ("strided4") and 8 from the device ("strided"); the CPU's 8
+        # consecutive rows elsewhere; "rows" / "strided" / "strided4" force one for both kinds
         self._block_layout: str | None = None
         self._rest_host = rest
 
@@ -756,10 +757,12 @@ class FFD:
             args += [self._axes32, self._axes_inv32, self._all_inside, float(self.falloff)]
             outputs = [points]
             forced = self._blocks_on_device
-            blocks = self.device.is_cpu or (not param if forced is None else forced)
+            blocks = self.device.is_cpu or forced is None or forced
             # (on CUDA the first block launch uploads the outside points' indices: not in a capture)
             first_in_capture = (
-                self.device.is_cuda and self.device.is_capturing and self._outside_blocks is None
+                self.device.is_cuda
+                and self.device.is_capturing
+                and self._block_lanes(param)[1] not in self._outside_blocks
             )
             if blocks and points.is_contiguous and not first_in_capture:
                 self._launch_blocks(kernel, args, points, param, offsets)
@@ -804,9 +807,10 @@ class FFD:
         cmd.launch()
 
     def _launch_blocks(self, kernel: Any, args: list, points: Any, param: bool, offsets: Any) -> None:
-        """The CPU power-form launch: the first ``8 * (n // 8)`` points by the 8-points-per-thread
-        kernel (mat8x3 views of the per-point arrays; every point taken as inside), then those of
-        them outside the box by their precomputed coordinates, the last ``n % 8`` by ``kernel``."""
+        """The power-form launch in blocks of ``L`` points a thread (:meth:`_block_lanes`): the first
+        ``L * (n // L)`` points by the block kernel (every point taken as inside; on the CPU mat8x3
+        views of the per-point arrays), then those of them outside the box by their precomputed
+        coordinates, the last ``n % L`` by ``kernel``."""
         import warp as wp
 
         from ..kernels.space import ffd as K
@@ -816,12 +820,16 @@ class FFD:
         if entry is None:
             from ..core.launch import RecordedLaunch
 
-            n, L, dev = self.vertex_count, K.POWER_BLOCK, self.device
+            layout, L = self._block_lanes(param)
+            n, dev = self.vertex_count, self.device
             nb = n // L
             cmds = []  # (recorded launch, index of the offsets argument)
-            if nb and self._strided_blocks(param):
+            if nb and layout != "rows":
                 # GPU layout: thread j takes the points j + k * nb (coalesced lanes); not split
-                block = K.FFD_POWER_STRIDED_PARAM if param else K.FFD_POWER_STRIDED_ARRAY
+                if layout == "strided4":
+                    block = K.FFD_POWER_STRIDED4_PARAM if param else K.FFD_POWER_STRIDED4_ARRAY
+                else:
+                    block = K.FFD_POWER_STRIDED_PARAM if param else K.FFD_POWER_STRIDED_ARRAY
                 block_args = [self._rest, offsets, self._center32, self._axes_inv32, nb]
                 cmds.append((RecordedLaunch(block, nb, block_args, [points], dev, [False] * 6), 1))
             elif nb:
@@ -833,19 +841,18 @@ class FFD:
                 split = [True, False, False, False, True]
                 cmds.append((RecordedLaunch(block, nb, block_args, [points_b], dev, split, grain=L), 1))
             if nb:  # either layout took every point as inside: redo those outside the box
-                if self._outside_blocks is None:
+                outside = self._outside_blocks.get(L)
+                if outside is None:
                     w = self.coordinates[: nb * L, 3]
                     keep = (w != 1.0) | ~self.lattice.contains(self._rest_host[: nb * L])
                     idx = np.flatnonzero(keep).astype(np.int32)
-                    self._outside_blocks = wp.array(idx, dtype=wp.int32, device=dev)
-                if len(self._outside_blocks):
+                    outside = self._outside_blocks[L] = wp.array(idx, dtype=wp.int32, device=dev)
+                if len(outside):
                     fix = K.FFD_POWER_OUTSIDE_PARAM if param else K.FFD_POWER_OUTSIDE_ARRAY
-                    fix_args = [self._outside_blocks, self._coords, self._rest, offsets]
+                    fix_args = [outside, self._coords, self._rest, offsets]
                     fix_args += [self._origin32, self._axes32, float(self.falloff)]
                     split = [True] + [False] * 7
-                    cmds.append(
-                        (RecordedLaunch(fix, len(self._outside_blocks), fix_args, [points], dev, split), 3)
-                    )
+                    cmds.append((RecordedLaunch(fix, len(outside), fix_args, [points], dev, split), 3))
             if n > nb * L:
                 lo = nb * L
                 tail = [self._coords[lo:], self._rest[lo:], *args[2:]]
@@ -862,14 +869,15 @@ class FFD:
         for cmd, _ in cmds:
             cmd.launch()
 
-    def _strided_blocks(self, param: bool) -> bool:
-        """Whether the 8-points-a-thread launch takes the strided (GPU) layout: by default on CUDA
-        for device control points; ``_block_layout`` ``"rows"`` / ``"strided"`` forces either for
-        both kinds of control points, on any device (the tests run both on the CPU)."""
+    def _block_lanes(self, param: bool) -> tuple[str, int]:
+        """The block launch's layout and points a thread: on CUDA ``("strided4", 4)`` for
+        coefficients by value and ``("strided", 8)`` from the device, ``("rows", 8)`` on the CPU;
+        ``_block_layout`` forces one for both kinds of control points, on any device (the tests
+        run all three on the CPU)."""
         layout = self._block_layout
-        if layout is not None:
-            return layout == "strided"
-        return not param and self.device.is_cuda
+        if layout is None:
+            layout = ("strided4" if param else "strided") if self.device.is_cuda else "rows"
+        return layout, 4 if layout == "strided4" else 8
 
     def _power_path(self) -> bool:
         """Whether points-only frames take the power-form kernel (4x4x4 lattice; on the CPU in
