@@ -10,9 +10,10 @@ The question it answers: on the device path every point loads the 192 coefficien
 that evaluates 8 points loads them once for 8. Two layouts of those 8: consecutive rows (the CPU's
 SIMD blocks: 96-byte strided accesses across a warp) and strided by n/8 (coalesced; the CUDA
 default for device control points); and 4 points a thread strided by n/4 (the CUDA default by
-value: the one-point kernel is issue-bound, and 4 points share its constant loads). Printed per case: ms a frame (20 queued frames, median
-of 5 batches), effective bandwidth (24 bytes a point) and its share of a device copy, and the largest
-deviation from the one-point kernel with host control points.
+value: the one-point kernel is issue-bound, and 4 points share its constant loads). Printed per
+case: ms a frame (20 queued frames, median of 5 batches), effective bandwidth (24 bytes a point)
+and its share of a device copy, and the largest deviation from the one-point kernel with host
+control points.
 """
 
 from __future__ import annotations

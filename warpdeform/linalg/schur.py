@@ -155,8 +155,11 @@ def _spd_inverse(a: np.ndarray, what: str) -> np.ndarray:
     return np.ascontiguousarray(inv.T)  # symmetric: the C-ordered view, no copy
 
 
-def _dense_entries(sizes: np.ndarray, separator: int) -> int:
-    return int(2 * np.sum(sizes.astype(np.int64) ** 2) + separator * separator)
+def _dense_entries(parts: list[tuple[np.ndarray, bool]]) -> int:
+    """The float64 numbers a solve over this dissection reads: ``2 sum_d |D_d|^2 + |S|^2``."""
+    leaves = np.array([len(S) for S, sep in parts if not sep], dtype=np.int64)
+    separator = sum(len(S) for S, sep in parts if sep)
+    return int(2 * np.sum(leaves**2) + separator * separator)
 
 
 # ============================================================================ the backend
@@ -215,14 +218,14 @@ class SchurComplement(Factorization):
             best = None
             for cand in LEAF_CANDIDATES:
                 parts = dissection(P, A, cand)
-                cost = self._cost(parts)
+                cost = _dense_entries(parts)
                 if best is None or cost < best[0]:
                     best = (cost, cand, parts)
             _, self.leaf, parts = best
         else:
             self.leaf = V.positive_int("leaf", leaf)
             parts = dissection(P, A, self.leaf)
-        self.dense_entries = self._cost(parts)
+        self.dense_entries = _dense_entries(parts)
         if self.dense_entries > max_entries:
             raise ValueError(
                 f"the dissection of this {n}-unknown matrix needs {self.dense_entries:,} dense float64 "
@@ -280,10 +283,6 @@ class SchurComplement(Factorization):
         self._chunk = -(-s // self._chunks) if s else 0
         self._buffers: dict[int, tuple[Any, ...]] = {}
 
-    def _cost(self, parts: list[tuple[np.ndarray, bool]]) -> int:
-        sizes = np.array([len(S) for S, sep in parts if not sep], dtype=np.int64)
-        return _dense_entries(sizes, sum(len(S) for S, sep in parts if sep))
-
     def _work(self, kp: int) -> tuple[Any, ...]:
         """Internal ``(kp, n)`` buffers (gathered right-hand side, work, solution) and the dense
         product's partial sums, made once per padded system count."""
@@ -296,10 +295,8 @@ class SchurComplement(Factorization):
         return self._buffers[kp]
 
     def _solve_host(self, b: np.ndarray) -> np.ndarray:
-        import warp as wp
-
-        b_rows = wp.array(np.ascontiguousarray(b.T), dtype=wp.float64, device=self.device)
-        x_rows = wp.empty_like(b_rows)
+        b_rows, x_rows = self._row_buffers(b.shape[1])
+        b_rows.assign(np.ascontiguousarray(b.T))
         self._solve_rows(b_rows, x_rows)
         return np.ascontiguousarray(x_rows.numpy().T)
 

@@ -757,7 +757,7 @@ class FFD:
             args += [self._axes32, self._axes_inv32, self._all_inside, float(self.falloff)]
             outputs = [points]
             forced = self._blocks_on_device
-            blocks = self.device.is_cpu or forced is None or forced
+            blocks = forced is not False or self.device.is_cpu
             # (on CUDA the first block launch uploads the outside points' indices: not in a capture)
             first_in_capture = (
                 self.device.is_cuda

@@ -63,6 +63,7 @@ import numpy as np
 
 from ..core import validate as V
 from .laplacian_editing import (
+    DEVICE_BACKENDS,
     WEIGHTS,
     check_backend,
     check_components,
@@ -224,11 +225,11 @@ class _GlobalSolve:
         self.device = rhs.device
         self.rhs = rhs
         self.solution = solution
-        on_device = backend in ("warp", "schur") or (backend == "cholespy" and self.device.is_cuda)
+        on_device = backend in DEVICE_BACKENDS or (backend == "cholespy" and self.device.is_cuda)
         self._fac = factorize(
             Q, backend, ordering="natural", device=self.device if on_device else None, points=points
         )
-        if self.device.is_cpu and backend not in ("warp", "schur"):
+        if self.device.is_cpu and backend not in DEVICE_BACKENDS:
             self._b, self._x = rhs.numpy(), solution.numpy()  # views of the CPU arrays
         else:
             self._b, self._x = rhs, solution

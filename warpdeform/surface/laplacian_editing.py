@@ -48,6 +48,7 @@ __all__ = ["LaplacianEditing", "laplacian_edit", "edge_length_error"]
 WEIGHTS = ("cotan", "uniform")
 ROTATIONS = (None, "alternating", "linearized")
 BACKENDS = ("scipy", "cholespy", "warp", "schur")
+DEVICE_BACKENDS = ("warp", "schur")  # solve on a Warp device whatever the device (CPU included)
 _SHOWN = 8  # indices named in an error message
 
 
@@ -286,7 +287,7 @@ def factorize(
         options["definite"] = True  # SPD: diagonal pivots, no row exchanges
         if ordering == "natural":
             options["permc_spec"] = "NATURAL"
-    if backend in ("cholespy", "warp", "schur") and device is not None:
+    if (backend == "cholespy" or backend in DEVICE_BACKENDS) and device is not None:
         options["device"] = device
     if backend == "schur" and points is not None:
         options["points"] = points
