@@ -31,6 +31,8 @@ for name in "${names[@]}"; do
         tests/test_shape_matching.py tests/test_mesh.py tests/test_twist.py tests/test_device.py 2>&1 | tee "$out/tests.txt" ;;
     tests-ffd)  # FFD's CUDA tests alone (after a change to its device paths)
       timeout 200 python3 -m pytest -q -k cuda tests/test_ffd.py 2>&1 | tee "$out/tests-ffd.txt" ;;
+    tests-skinning)  # skinning's CUDA tests alone (after a change to its kernels)
+      timeout 200 python3 -m pytest -q -k cuda tests/test_skinning.py 2>&1 | tee "$out/tests-skinning.txt" ;;
     run)
       timeout 560 python3 benchmarks/run.py --device cuda:0 --out-dir "$out" --no-results-md 2>&1 | tee "$out/run.txt" ;;
     run-quick)
@@ -89,6 +91,18 @@ for name in "${names[@]}"; do
           --section SchedulerStats --section ComputeWorkloadAnalysis --section MemoryWorkloadAnalysis \
           python3 benchmarks/probe_ffd_blocks.py --device cuda:0 --sizes 10000000 2>&1 | tee "$out/ncu-$k.txt"
       done ;;
+    probe-lean)  # FFD's lean candidates (ffd_candidates.py) against the library's block kernels
+      timeout 150 python3 benchmarks/probe_ffd_lean.py --device cuda:0 --sizes 10000000 ${PROBE_ARGS:-} 2>&1 | tee "$out/probe_lean.txt" ;;
+    ncu-lean)  # Nsight Compute on the library's CUDA power-form kernels (by value, shared tile), 10M points
+      for k in ffd_tricubic_power_columns_kernel ffd_tricubic_power_columns_shared_kernel; do
+        timeout 120 ncu --clock-control none -k "regex:$k" --launch-skip 3 --launch-count 1 \
+          --section SpeedOfLight --section LaunchStats --section Occupancy --section WarpStateStats \
+          --section SchedulerStats --section MemoryWorkloadAnalysis \
+          python3 benchmarks/probe_ffd_lean.py --device cuda:0 --sizes 10000000 \
+          --only "library value,library device" 2>&1 | tee "$out/ncu-$k.txt"
+      done ;;
+    probe-skinning)  # LBS / DQS k=4 at 10M: the library's vertex kernels against skinning_candidates.py
+      timeout 150 python3 benchmarks/probe_skinning_lean.py --device cuda:0 --sizes 10000000 2>&1 | tee "$out/probe_skinning.txt" ;;
     eigen)  # Table 1 on the device (the first run fills the eigenbasis cache: cold eigensolves)
       timeout 200 python3 benchmarks/bench_eigen.py --device cuda:0 --repeats 5 --meshes armadillo-25k 2>&1 | tee "$out/eigen.txt" ;;
     *)

@@ -8,9 +8,9 @@ graph-capturable path).
 
 The question it answers: on the device path every point loads the 192 coefficient floats; a thread
 that evaluates 8 points loads them once for 8. Two layouts of those 8: consecutive rows (the CPU's
-SIMD blocks: 96-byte strided accesses across a warp) and strided by n/8 (coalesced; the CUDA
-default for device control points); and 4 points a thread strided by n/4 (the CUDA default by
-value: the one-point kernel is issue-bound, and 4 points share its constant loads). Printed per
+SIMD blocks: 96-byte strided accesses across a warp) and the CUDA default, 4 points a thread in
+columns of (4, n/4) views with persistent threads (coalesced; by value and through a shared
+tile: see probe_ffd_lean.py for its candidates). Printed per
 case: ms a frame (20 queued frames, median of 5 batches), effective bandwidth (24 bytes a point)
 and its share of a device copy, and the largest deviation from the one-point kernel with host
 control points.
@@ -55,8 +55,7 @@ def main(argv=None) -> int:
         cases = [
             (False, None, "one point"),
             (True, "rows", "8 rows/thread"),
-            (True, "strided", "8 strided"),
-            (True, "strided4", "4 strided"),
+            (True, "columns", "4 columns"),
         ]
         for blocks, layout, kind in cases:
             ffd._blocks_on_device = blocks

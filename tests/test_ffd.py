@@ -136,16 +136,16 @@ def test_kernel_paths_agree_on_a_tricubic_lattice(device, path, outside):
         assert_close(g.deform(arg), want[inside], point_tol(cp), f"{path} kernel, all inside")
 
 
-@pytest.mark.parametrize("layout", ["rows", "strided", "strided4"])
+@pytest.mark.parametrize("layout", ["rows", "columns"])
 @pytest.mark.parametrize("count", [1, 3, 4, 5, 7, 8, 9, 203])
 @pytest.mark.parametrize("outside", ["falloff", "keep", "extrapolate"])
 def test_cpu_power_blocks_cover_every_point(monkeypatch, count, outside, layout):
     """On the CPU the power form runs 8 points per thread in SIMD lanes over the first n // 8 * 8
     points (split over threads), then redoes those outside the box from their coordinates, and
     the last n % 8 go to the one-point kernel: every point matches the oracle, for numpy and
-    device control points, frame after frame. ``strided`` and ``strided4`` force the GPU layouts
-    (thread j takes the points j + k n/L, 8 or 4 points a thread; on CUDA the device control
-    points' and the by-value launches) on the CPU."""
+    device control points, frame after frame. ``columns`` forces the GPU layout on the CPU
+    (persistent threads over the columns of (4, n // 4) views, by value and through a shared
+    tile)."""
     import warpdeform.core.launch as launch
 
     monkeypatch.setattr(launch, "MIN_CHUNK", 2)
@@ -157,7 +157,7 @@ def test_cpu_power_blocks_cover_every_point(monkeypatch, count, outside, layout)
         falloff = 0.6 if outside == "falloff" else 0.0
         f = FFD(lat, pts, outside=outside, falloff=falloff, device="cpu")
         f._block_layout = layout
-        assert f._power_path() and f._block_lanes(param=True) == (layout, 4 if layout == "strided4" else 8)
+        assert f._power_path() and f._block_lanes(param=True) == (layout, 4 if layout == "columns" else 8)
         for frame in range(2):
             cp = displaced(rng, lat)
             want = ref.deform(pts, lat.origin, lat.axes, cp, "bernstein", outside, falloff)
@@ -881,8 +881,8 @@ def test_out_aliasing_normals_is_refused(device):
 
 
 def test_cuda_block_layouts_by_kind_of_control_points():
-    """The default layouts (no GPU needed to choose them): on CUDA 4 strided points a thread for
-    coefficients by value, 8 for device control points; on the CPU 8 consecutive rows."""
+    """The default layouts (no GPU needed to choose them): on CUDA columns of 4 points a thread
+    for coefficients by value and from the device; on the CPU 8 consecutive rows."""
     rng = np.random.default_rng(5)
     lat = random_lattice(rng)
     f = FFD(lat, rng.uniform(0.0, 1.0, size=(16, 3)), device="cpu")
@@ -892,5 +892,5 @@ def test_cuda_block_layouts_by_kind_of_control_points():
         is_cuda, is_cpu = True, False
 
     f.device = FakeCuda()
-    assert f._block_lanes(param=True) == ("strided4", 4)
-    assert f._block_lanes(param=False) == ("strided", 8)
+    assert f._block_lanes(param=True) == ("columns", 4)
+    assert f._block_lanes(param=False) == ("columns", 4)

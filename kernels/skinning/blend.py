@@ -31,6 +31,12 @@ if CPU_COMPILER_FLAGS:
     )
     wp.set_module_options({"cpu_compiler_flags": CPU_COMPILER_FLAGS})
 
+# CUDA launches of this module without Warp's grid-stride loop (one vertex a thread, an early return
+# past the end): the lean entry point measured 17% faster for DQS k=4 at 10M vertices on an H100
+# (0.252 -> 0.210 ms), LBS 2.5% (benchmarks/probe_skinning_lean.py, issue 18). No launch here caps
+# the block count (max_blocks), which a lean kernel refuses.
+wp.set_module_options({"default_grid_stride": False})
+
 # ----------------------------------------------------------------------------------------------
 # dual-quaternion helpers
 

@@ -735,11 +735,15 @@ def ffd_power_coefficients_kernel(
     coeffs: wp.array(dtype=wp.vec3),
 ):
     """coeffs[m] = sum_l basis[m, l] (P_l - P^rest_l): the centred power-basis coefficients of a
-    4x4x4 lattice whose control points live on the device (64 threads)."""
+    4x4x4 lattice whose control points live on the device (64 threads, ``basis`` 64 x 64). The
+    sum is unrolled (constant trip counts), so its 64 independent loads are in flight together
+    rather than one loop iteration's at a time."""
     m = wp.tid()
     acc = wp.vec3(0.0, 0.0, 0.0)
-    for l in range(basis.shape[1]):
-        acc += basis[m, l] * (control_points[l] - rest_control_points[l])
+    for a in range(16):
+        for b in range(4):
+            l = 4 * a + b
+            acc += basis[m, l] * (control_points[l] - rest_control_points[l])
     coeffs[m] = acc
 
 
@@ -866,50 +870,20 @@ def ffd_tricubic_power_block_kernel(
     points[b] = wp.transpose(wp.matrix_from_rows(XT[0] + dispx, XT[1] + dispy, XT[2] + dispz))
 
 
-@wp.kernel(enable_backward=False)
-def ffd_tricubic_power_strided_kernel(
-    rest: wp.array(dtype=wp.vec3),
-    coeffs: Any,
-    center: wp.vec3,
-    axes_inv: wp.mat33,
-    stride: int,
-    # outputs
-    points: wp.array(dtype=wp.vec3),
-):
-    """The block kernel's 8 points a thread laid out for a GPU: thread ``j`` takes the points
-    ``j + k * stride`` (k = 0..7), so a warp's loads and stores of each lane are coalesced (8
-    consecutive rows a thread are 96-byte strided accesses there), while each coefficient is still
-    read once for 8 points (the device-control-point path: global loads, not constant-bank
-    operands). Every point is taken as inside; :func:`ffd_power_outside_kernel` redoes the rest."""
-    j = wp.tid()
-    rx = vec8(0.0)
-    ry = vec8(0.0)
-    rz = vec8(0.0)
-    for k in range(8):  # unrolled (POWER_BLOCK lanes)
-        x = rest[j + k * stride]
-        rx[k] = x[0]
-        ry[k] = x[1]
-        rz[k] = x[2]
-    s, t, u = centred_lanes(rx, ry, rz, center, axes_inv)
-    dispx, dispy, dispz = power_chain(s, t, u, coeffs)
-    for k in range(8):
-        points[j + k * stride] = wp.vec3(rx[k] + dispx[k], ry[k] + dispy[k], rz[k] + dispz[k])
-
-
 mat34 = wp.types.matrix(shape=(3, 4), dtype=wp.float32)
 
 
 @wp.func
-def power_rows4(s: vec4, t: vec4, u: vec4, coeffs: Any) -> mat34:
+def power_rows4(s: vec4, t: vec4, u: vec4, coeffs: Any, o: int) -> mat34:
     """:func:`power_chain` for 4 lanes with the x, y and z chains as the rows of a 3x4 matrix, one
-    component's Horner steps after the other: the same arithmetic in another order, which ptxas
-    schedules into 96 registers and 298 instructions a point by value (the interleaved order of
-    :func:`power_chain`: 125 and 314; sm_90, Warp 1.20.1, ``cubin_registers.py --sass``)."""
+    component's Horner steps after the other (the order ptxas schedules into the fewest registers),
+    reading ``coeffs[k + o]``: ``o`` is 0, a compile-time 0 by value, and for a shared-memory tile
+    a run-time 0 the compiler cannot prove (see :func:`ffd_tricubic_power_columns_shared_kernel`)."""
     d = mat34()
     for a0 in range(4):
         y = mat34()
         for b0 in range(4):
-            k = (3 - a0) * 16 + (3 - b0) * 4
+            k = (3 - a0) * 16 + (3 - b0) * 4 + o
             for e in range(3):
                 z = vec4(coeffs[k + 3][e])
                 for c0 in range(3):
@@ -926,35 +900,96 @@ def power_rows4(s: vec4, t: vec4, u: vec4, coeffs: Any) -> mat34:
     return d
 
 
-@wp.kernel(enable_backward=False)
-def ffd_tricubic_power_strided4_kernel(
-    rest: wp.array(dtype=wp.vec3),
-    coeffs: Any,
-    center: wp.vec3,
-    axes_inv: wp.mat33,
-    stride: int,
-    # outputs
-    points: wp.array(dtype=wp.vec3),
-):
-    """:func:`ffd_tricubic_power_strided_kernel` with 4 points a thread (the points ``j + k *
-    stride``, k = 0..3): the CUDA path for coefficients by value. Measured on an H100 at 10M
-    points (``probe_ffd_blocks.py``, 2026-12-22): 0.123 ms against 0.135 for one point a thread,
-    which Nsight Compute found issue-bound, 136 of its 362 instructions a warp being constant
-    loads that 4 points now share; 8 points a thread need 209 registers (0.145 ms). Every point is
-    taken as inside; :func:`ffd_power_outside_kernel` redoes the rest."""
-    j = wp.tid()
+@wp.func
+def column_lanes(rest: wp.array2d(dtype=wp.vec3), j: int):
+    """The x, y and z lanes (three vec4) of the 4 points ``rest[0..3, j]``."""
     rx = vec4(0.0)
     ry = vec4(0.0)
     rz = vec4(0.0)
     for k in range(4):
-        x = rest[j + k * stride]
+        x = rest[k, j]
         rx[k] = x[0]
         ry[k] = x[1]
         rz[k] = x[2]
-    s, t, u = centred_lanes(rx, ry, rz, center, axes_inv)
-    d = power_rows4(s, t, u, coeffs)
-    for k in range(4):
-        points[j + k * stride] = wp.vec3(rx[k] + d[0, k], ry[k] + d[1, k], rz[k] + d[2, k])
+    return rx, ry, rz
+
+
+@wp.func
+def power_columns(
+    rest: wp.array2d(dtype=wp.vec3),
+    coeffs: Any,
+    shift: int,
+    center: wp.vec3,
+    axes_inv: wp.mat33,
+    count: int,
+    threads: int,
+    points: wp.array2d(dtype=wp.vec3),
+    j: int,
+):
+    """The columns ``j, j + threads, ...`` below ``count`` of the ``(4, count)`` views ``rest`` ->
+    ``points``: each column's 4 points are loaded while the previous column's are evaluated (the
+    loads in flight during its arithmetic). ``shift`` is 0 by value, 4 for a shared tile
+    (:func:`power_rows4`'s offset is ``(j >> 31) * shift``: 0, and a multiple of 4 vec3 keeps
+    the tile's loads 16-byte aligned)."""
+    rx, ry, rz = column_lanes(rest, wp.min(j, count - 1))
+    while j < count:
+        jn = j + threads
+        nx, ny, nz = column_lanes(rest, wp.min(jn, count - 1))
+        s, t, u = centred_lanes(rx, ry, rz, center, axes_inv)
+        d = power_rows4(s, t, u, coeffs, (j >> 31) * shift)
+        for k in range(4):
+            points[k, j] = wp.vec3(rx[k] + d[0, k], ry[k] + d[1, k], rz[k] + d[2, k])
+        rx = nx
+        ry = ny
+        rz = nz
+        j = jn
+
+
+# The CUDA power-form kernels (4 points a thread, persistent threads: see benchmarks/RESULTS.md,
+# issue 18). Thread j of ``threads`` takes the columns j, j + threads, ... of the (4, n // 4)
+# views of the points (the points c + k n/4, k = 0..3, of column c: each lane's accesses are
+# coalesced across a warp), with no grid-stride loop; every point is taken as inside and
+# ffd_power_outside_kernel redoes the rest. Measured on an H100 at 10M points
+# (benchmarks/probe_ffd_lean.py): by value 0.100 ms, 81% of a device copy (the 4-points-a-thread
+# kernel with Warp's grid-stride loop and one index a point: 0.124 ms; uncapped 72 registers:
+# 0.104); from a device array through a shared tile 0.113 ms (global loads of the coefficients,
+# 8 points a thread: 0.201).
+@wp.kernel(enable_backward=False, grid_stride=False, cuda_max_registers=64)
+def ffd_tricubic_power_columns_kernel(
+    rest: wp.array2d(dtype=wp.vec3),
+    coeffs: mat64x3,
+    center: wp.vec3,
+    axes_inv: wp.mat33,
+    count: int,
+    threads: int,
+    # outputs
+    points: wp.array2d(dtype=wp.vec3),
+):
+    """The power form with the coefficients by value (constant-bank operands, which ptxas keeps
+    in uniform registers): 64 registers, 4 blocks of 256 threads an SM."""
+    power_columns(rest, coeffs, 0, center, axes_inv, count, threads, points, wp.tid())
+
+
+@wp.kernel(enable_backward=False, grid_stride=False)
+def ffd_tricubic_power_columns_shared_kernel(
+    rest: wp.array2d(dtype=wp.vec3),
+    coeffs: wp.array(dtype=wp.vec3),
+    center: wp.vec3,
+    axes_inv: wp.mat33,
+    count: int,
+    threads: int,
+    # outputs
+    points: wp.array2d(dtype=wp.vec3),
+):
+    """The power form with the coefficients in device memory (the graph-capturable path): each
+    block loads the 64 coefficients once into a shared-memory tile, which the threads read with
+    uniform-address 16-byte loads (48 a column instead of 192 global loads). Every thread of a
+    block must reach the tile load: launch a multiple of the block size. The run-time zero offset
+    of :func:`power_rows4` keeps ptxas from hoisting all 192 coefficients out of the loop into
+    registers (255 registers, 0.140 ms)."""
+    j = wp.tid()
+    tile = wp.tile_load(coeffs, shape=64, storage="shared", bounds_check=False)
+    power_columns(rest, tile, 4, center, axes_inv, count, threads, points, j)
 
 
 @wp.kernel(enable_backward=False)
@@ -988,11 +1023,5 @@ def ffd_power_outside_kernel(
 
 FFD_POWER_BLOCK_ARRAY = wp.overload(ffd_tricubic_power_block_kernel, {"coeffs": wp.array(dtype=wp.vec3)})
 FFD_POWER_BLOCK_PARAM = wp.overload(ffd_tricubic_power_block_kernel, {"coeffs": mat64x3})
-FFD_POWER_STRIDED_ARRAY = wp.overload(ffd_tricubic_power_strided_kernel, {"coeffs": wp.array(dtype=wp.vec3)})
-FFD_POWER_STRIDED_PARAM = wp.overload(ffd_tricubic_power_strided_kernel, {"coeffs": mat64x3})
-FFD_POWER_STRIDED4_PARAM = wp.overload(ffd_tricubic_power_strided4_kernel, {"coeffs": mat64x3})
-FFD_POWER_STRIDED4_ARRAY = wp.overload(
-    ffd_tricubic_power_strided4_kernel, {"coeffs": wp.array(dtype=wp.vec3)}
-)
 FFD_POWER_OUTSIDE_ARRAY = wp.overload(ffd_power_outside_kernel, {"coeffs": wp.array(dtype=wp.vec3)})
 FFD_POWER_OUTSIDE_PARAM = wp.overload(ffd_power_outside_kernel, {"coeffs": mat64x3})

@@ -80,7 +80,8 @@ class RecordedLaunch:
     thread and ``threads - 1`` pool threads; a CPU graph capture in progress gets the single
     launch, and so does a kernel with no split argument. ``grain`` is the number of elements one
     thread index handles (a kernel over blocks of 8 points has ``grain=8``): the minimum chunk is
-    ``MIN_CHUNK`` elements, ``MIN_CHUNK // grain`` thread indices.
+    ``MIN_CHUNK`` elements, ``MIN_CHUNK // grain`` thread indices. ``block_dim`` is the CUDA
+    block size (threads a block; Warp's default 256).
     """
 
     def __init__(
@@ -93,13 +94,16 @@ class RecordedLaunch:
         split: list[bool],
         *,
         grain: int = 1,
+        block_dim: int = 256,
     ):
         args = [*inputs, *outputs]
         if len(split) != len(args):
             raise ValueError(f"split must have one flag per argument ({len(args)}), got {len(split)}")
         n_in = len(inputs)
         self.device = device
-        self._whole = wp.launch(kernel, dim=n, inputs=inputs, outputs=outputs, device=device, record_cmd=True)
+        self._whole = wp.launch(
+            kernel, dim=n, inputs=inputs, outputs=outputs, device=device, block_dim=block_dim, record_cmd=True
+        )
         self._chunks: list = []
         min_chunk = max(1, MIN_CHUNK // max(1, int(grain)))
         # (with no argument split, a chunk's thread ids could not reach its elements: one launch)

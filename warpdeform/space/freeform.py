@@ -38,6 +38,9 @@ MAX_BERNSTEIN_POINTS = 32  # kernels.ffd.MAX_BERNSTEIN_POINTS (kept here so Latt
 _MIN_RELATIVE_VOLUME = 1e-8  # |det M| / (|S| |T| |U|) below this is a degenerate lattice
 _INSIDE_TOLERANCE = 1e-9  # lattice units: points this close to the box count as inside
 _CHUNK = 1 << 15  # points per block in the numpy evaluation
+# CUDA threads a block of the "columns" power-form kernels, by value / through the shared tile
+# (the fastest of those measured by benchmarks/probe_ffd_lean.py on an H100)
+COLUMN_BLOCK = {True: 256, False: 128}
 # The kernels run in float32: geometry beyond these magnitudes would over- or underflow there.
 _FLOAT32_LARGEST = 1e30  # points, origin, edge lengths, control-point displacements
 _FLOAT32_SMALLEST = 1e-30  # edge lengths
@@ -587,14 +590,13 @@ class FFD:
         self._coords_host: np.ndarray | None = None  # read back on the first fit
         # the power form's points that the block kernels redo, by points a thread (see _launch_blocks)
         self._outside_blocks: dict[int, Any] = {}
-        # The several-points-a-thread kernels on CUDA: None = always (device control points: 192
-        # coefficient floats of global loads shared by 8 points, 0.416 -> 0.202 ms at 10M points on
-        # an H100; by value: constant loads shared by 4 points, 0.135 -> 0.123 ms); False forces
-        # the one-point kernel (benchmarks/probe_ffd_blocks.py)
+        # The several-points-a-thread kernels on CUDA: None = always (4 points a thread, persistent
+        # threads: 0.135 -> 0.100 ms by value, 0.415 -> 0.113 ms from the device at 10M points on an
+        # H100); False forces the one-point kernel (benchmarks/probe_ffd_lean.py)
         self._blocks_on_device: bool | None = None
-        # their layout: None = on CUDA strided (thread j takes the points j + k n/L: coalesced), 4
-        # points a thread by value ("strided4") and 8 from the device ("strided"); the CPU's 8
-        # consecutive rows elsewhere; "rows" / "strided" / "strided4" force one for both kinds
+        # their layout: None = "columns" on CUDA (thread j takes the columns j, j + T, ... of the
+        # (4, n // 4) views: the points c + k n/4 of column c, coalesced), "rows" (8 consecutive
+        # points a thread, the CPU's SIMD blocks) elsewhere; either forces one on any device
         self._block_layout: str | None = None
         self._rest_host = rest
 
@@ -824,14 +826,24 @@ class FFD:
             n, dev = self.vertex_count, self.device
             nb = n // L
             cmds = []  # (recorded launch, index of the offsets argument)
-            if nb and layout != "rows":
-                # GPU layout: thread j takes the points j + k * nb (coalesced lanes); not split
-                if layout == "strided4":
-                    block = K.FFD_POWER_STRIDED4_PARAM if param else K.FFD_POWER_STRIDED4_ARRAY
-                else:
-                    block = K.FFD_POWER_STRIDED_PARAM if param else K.FFD_POWER_STRIDED_ARRAY
-                block_args = [self._rest, offsets, self._center32, self._axes_inv32, nb]
-                cmds.append((RecordedLaunch(block, nb, block_args, [points], dev, [False] * 6), 1))
+            if nb and layout == "columns":
+                rest_c, points_c = (
+                    wp.array(ptr=a.ptr, dtype=wp.vec3, shape=(L, nb), device=dev)
+                    for a in (self._rest, points)
+                )
+                block = (
+                    K.ffd_tricubic_power_columns_kernel
+                    if param
+                    else K.ffd_tricubic_power_columns_shared_kernel
+                )
+                bd = COLUMN_BLOCK[param]
+                # persistent threads: as many as an SM holds at 64 registers (1,024), a multiple of
+                # the block (the shared tile's load needs every thread of a block)
+                per_device = dev.sm_count * 1024 if dev.is_cuda else nb + bd
+                threads = min(per_device, -(-nb // bd) * bd)
+                block_args = [rest_c, offsets, self._center32, self._axes_inv32, nb, threads]
+                cmd = RecordedLaunch(block, threads, block_args, [points_c], dev, [False] * 7, block_dim=bd)
+                cmds.append((cmd, 1))
             elif nb:
                 rest_b, points_b = (
                     wp.array(ptr=a.ptr, dtype=K.mat8x3, shape=nb, device=dev) for a in (self._rest, points)
@@ -870,14 +882,14 @@ class FFD:
             cmd.launch()
 
     def _block_lanes(self, param: bool) -> tuple[str, int]:
-        """The block launch's layout and points a thread: on CUDA ``("strided4", 4)`` for
-        coefficients by value and ``("strided", 8)`` from the device, ``("rows", 8)`` on the CPU;
-        ``_block_layout`` forces one for both kinds of control points, on any device (the tests
-        run all three on the CPU)."""
+        """The block launch's layout and points a thread: ``("columns", 4)`` on CUDA (by value and
+        from the device), ``("rows", 8)`` on the CPU; ``_block_layout`` forces one on any device
+        (the tests run both on the CPU). ``param`` (coefficients by value or not) does not change
+        the layout now; it is kept for the callers that key on it."""
         layout = self._block_layout
         if layout is None:
-            layout = ("strided4" if param else "strided") if self.device.is_cuda else "rows"
-        return layout, 4 if layout == "strided4" else 8
+            layout = "columns" if self.device.is_cuda else "rows"
+        return layout, 4 if layout == "columns" else 8
 
     def _power_path(self) -> bool:
         """Whether points-only frames take the power-form kernel (4x4x4 lattice; on the CPU in
