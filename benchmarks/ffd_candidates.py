@@ -332,3 +332,62 @@ VARIANTS = {
     "pipe4 value r64": _variant(pipe4_value_capped, "pipe4_value_r64", 64),
     "pipe4 value r56": _variant(pipe4_value_capped, "pipe4_value_r56", 56),
 }
+
+
+@wp.func
+def power_rows4_planes(s: vec4, t: vec4, u: vec4, planes: Any, o: int) -> mat34:
+    """:func:`power_rows4` reading the coefficients component-major: ``planes[e * 16 + k // 4]``
+    holds ``C[k..k+3][e]`` (one 16-byte load for a Horner chain's 4 coefficients)."""
+    d = mat34()
+    for a0 in range(4):
+        y = mat34()
+        for b0 in range(4):
+            q = (3 - a0) * 4 + (3 - b0) + o
+            for e in range(3):
+                p = planes[e * 16 + q]
+                z = vec4(p[3])
+                for c0 in range(3):
+                    z = wp.cw_mul(z, u) + vec4(p[2 - c0])
+                if b0 == 0:
+                    y[e] = z
+                else:
+                    y[e] = wp.cw_mul(y[e], t) + z
+        for e in range(3):
+            if a0 == 0:
+                d[e] = y[e]
+            else:
+                d[e] = wp.cw_mul(d[e], s) + y[e]
+    return d
+
+
+def pipe4_planes(
+    rest: wp.array2d(dtype=wp.vec3),
+    planes: wp.array(dtype=wp.vec4),
+    center: wp.vec3,
+    axes_inv: wp.mat33,
+    count: int,
+    threads: int,
+    points: wp.array2d(dtype=wp.vec3),
+):
+    j = wp.tid()
+    c = wp.tile_load(planes, shape=48, storage="shared", bounds_check=False)
+    rx, ry, rz = load_lanes4(rest, wp.min(j, count - 1))
+    while j < count:
+        jn = j + threads
+        nx, ny, nz = load_lanes4(rest, wp.min(jn, count - 1))
+        s, t, u = centred_lanes(rx, ry, rz, center, axes_inv)
+        d = power_rows4_planes(s, t, u, c, j >> 31)
+        for k in range(4):
+            points[k, j] = wp.vec3(rx[k] + d[0, k], ry[k] + d[1, k], rz[k] + d[2, k])
+        rx = nx
+        ry = ny
+        rz = nz
+        j = jn
+
+
+PLANES = {
+    "pipe4 planes": _variant(pipe4_planes, "pipe4_planes"),
+    "pipe4 planes r80": _variant(pipe4_planes, "pipe4_planes_r80", 80),
+    "pipe4 planes r72": _variant(pipe4_planes, "pipe4_planes_r72", 72),
+    "pipe4 planes r64": _variant(pipe4_planes, "pipe4_planes_r64", 64),
+}

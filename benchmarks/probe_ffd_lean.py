@@ -116,6 +116,16 @@ def main(argv=None) -> int:
             cases[f"pipe4 value {per_sm}x{b}/SM"] = recorded(
                 C.pipe4_value_kernel, threads, [r4, param, center, axes_inv, nb4, threads], [o4], b
             )
+        c64 = np.frombuffer(bytes(param), dtype=np.float32).reshape(16, 4, 3)  # (k // 4, k % 4, e)
+        planes = wp.array(
+            np.ascontiguousarray(c64.transpose(2, 0, 1)).reshape(48, 4), dtype=wp.vec4, device=dev
+        )
+        for name, kernel in C.PLANES.items():
+            for per_sm, b in ((8, 128), (7, 128), (4, 256), (2, 256)):
+                threads = sms * per_sm * b
+                cases[f"{name} {per_sm}x{b}/SM"] = recorded(
+                    kernel, threads, [r4, planes, center, axes_inv, nb4, threads], [o4], b
+                )
         to_array = recorded(C.coeffs_to_array_kernel, 64, [param], [coeffs], 64)
         tile256 = cases["lean4 tile b256"]
         cases["value via array + lean4 tile b256"] = lambda: (to_array(), tile256())

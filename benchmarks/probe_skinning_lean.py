@@ -72,7 +72,9 @@ def main(argv=None) -> int:
         for method in ("lbs", "dqs"):
             table = rows if method == "lbs" else dq
             lib_inputs = [rest, idx, wts, table] + ([scale_rows, flag] if method == "dqs" else [])
-            cases = {f"library {method}": recorded(VERTEX_KERNELS[(method, False, "vec4")], n, lib_inputs)}
+            lib = VERTEX_KERNELS[(method, False, "vec4")]
+            cases = {f"library {method}": recorded(lib, n, lib_inputs)}
+            cases[f"library {method} b128"] = recorded(lib, n, lib_inputs, 128)
             lean = C.lbs_lean_kernel if method == "lbs" else C.dqs_lean_kernel
             pipe = C.lbs_pipe_kernel if method == "lbs" else C.dqs_pipe_kernel
             for b in (128, 256):
