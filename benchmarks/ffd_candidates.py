@@ -391,3 +391,33 @@ PLANES = {
     "pipe4 planes r72": _variant(pipe4_planes, "pipe4_planes_r72", 72),
     "pipe4 planes r64": _variant(pipe4_planes, "pipe4_planes_r64", 64),
 }
+
+
+mat48x4 = wp.types.matrix(shape=(48, 4), dtype=wp.float32)
+
+
+def pipe4_planes_value(
+    rest: wp.array2d(dtype=wp.vec3),
+    planes: mat48x4,
+    center: wp.vec3,
+    axes_inv: wp.mat33,
+    count: int,
+    threads: int,
+    points: wp.array2d(dtype=wp.vec3),
+):
+    j = wp.tid()
+    rx, ry, rz = load_lanes4(rest, wp.min(j, count - 1))
+    while j < count:
+        jn = j + threads
+        nx, ny, nz = load_lanes4(rest, wp.min(jn, count - 1))
+        s, t, u = centred_lanes(rx, ry, rz, center, axes_inv)
+        d = power_rows4_planes(s, t, u, planes, 0)
+        for k in range(4):
+            points[k, j] = wp.vec3(rx[k] + d[0, k], ry[k] + d[1, k], rz[k] + d[2, k])
+        rx = nx
+        ry = ny
+        rz = nz
+        j = jn
+
+
+PLANES_VALUE = {"pipe4 planes value r64": _variant(pipe4_planes_value, "pipe4_planes_value_r64", 64)}

@@ -92,7 +92,7 @@ for name in "${names[@]}"; do
           python3 benchmarks/probe_ffd_blocks.py --device cuda:0 --sizes 10000000 2>&1 | tee "$out/ncu-$k.txt"
       done ;;
     probe-lean)  # FFD's lean candidates (ffd_candidates.py) against the library's block kernels
-      timeout 150 python3 benchmarks/probe_ffd_lean.py --device cuda:0 --sizes 10000000 ${PROBE_ARGS:-} 2>&1 | tee "$out/probe_lean.txt" ;;
+      timeout 300 python3 benchmarks/probe_ffd_lean.py --device cuda:0 --sizes 10000000 ${PROBE_ARGS:-} 2>&1 | tee "$out/probe_lean.txt" ;;
     ncu-lean)  # Nsight Compute on the library's CUDA power-form kernels (by value, shared tile), 10M points
       for k in ffd_tricubic_power_columns_kernel ffd_tricubic_power_columns_shared_kernel; do
         timeout 120 ncu --clock-control none -k "regex:$k" --launch-skip 3 --launch-count 1 \

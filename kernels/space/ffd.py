@@ -50,6 +50,9 @@ OUTSIDE_FALLOFF = wp.constant(2)
 
 # the 64 control-point offsets of a 4x4x4 lattice as one kernel parameter (see FFD_DEFORM["tricubic-param"])
 mat64x3 = wp.types.matrix(shape=(64, 3), dtype=wp.float32)
+# the same 192 power-form coefficients component-major, for the CUDA column kernels: row
+# ``e * 16 + q`` holds the x, y or z (e = 0, 1, 2) of coefficients 4q .. 4q + 3 (one Horner chain)
+mat48x4 = wp.types.matrix(shape=(48, 4), dtype=wp.float32)
 
 # largest float32 below 1: a falloff-band weight never reads as "inside"
 BAND_WEIGHT_MAX = wp.constant(0.99999994)
@@ -733,11 +736,13 @@ def ffd_power_coefficients_kernel(
     basis: wp.array2d(dtype=wp.float32),
     # outputs
     coeffs: wp.array(dtype=wp.vec3),
+    planes: wp.array(dtype=wp.float32),
 ):
     """coeffs[m] = sum_l basis[m, l] (P_l - P^rest_l): the centred power-basis coefficients of a
-    4x4x4 lattice whose control points live on the device (64 threads, ``basis`` 64 x 64). The
-    sum is unrolled (constant trip counts), so its 64 independent loads are in flight together
-    rather than one loop iteration's at a time."""
+    4x4x4 lattice whose control points live on the device (64 threads, ``basis`` 64 x 64), also
+    written component-major to ``planes`` (192 floats, ``planes[e * 64 + m] = coeffs[m][e]``: the
+    :data:`mat48x4` layout of the CUDA column kernels). The sum is unrolled (constant trip
+    counts), so its 64 independent loads are in flight together rather than one at a time."""
     m = wp.tid()
     acc = wp.vec3(0.0, 0.0, 0.0)
     for a in range(16):
@@ -745,6 +750,8 @@ def ffd_power_coefficients_kernel(
             l = 4 * a + b
             acc += basis[m, l] * (control_points[l] - rest_control_points[l])
     coeffs[m] = acc
+    for e in range(3):
+        planes[e * 64 + m] = acc[e]
 
 
 FFD_POWER_ARRAY = wp.overload(ffd_tricubic_power_kernel, {"coeffs": wp.array(dtype=wp.vec3)})
@@ -874,20 +881,23 @@ mat34 = wp.types.matrix(shape=(3, 4), dtype=wp.float32)
 
 
 @wp.func
-def power_rows4(s: vec4, t: vec4, u: vec4, coeffs: Any, o: int) -> mat34:
+def power_rows4(s: vec4, t: vec4, u: vec4, planes: Any, o: int) -> mat34:
     """:func:`power_chain` for 4 lanes with the x, y and z chains as the rows of a 3x4 matrix, one
-    component's Horner steps after the other (the order ptxas schedules into the fewest registers),
-    reading ``coeffs[k + o]``: ``o`` is 0, a compile-time 0 by value, and for a shared-memory tile
-    a run-time 0 the compiler cannot prove (see :func:`ffd_tricubic_power_columns_shared_kernel`)."""
+    component's Horner steps after the other (the order ptxas schedules into the fewest
+    registers), the coefficients read component-major (:data:`mat48x4`: ``planes[e * 16 + q +
+    o]`` holds the 4 coefficients of chain q, component e: one 16-byte load from a shared tile).
+    ``o`` is 0: a compile-time 0 by value, and for a shared tile a run-time 0 that the compiler
+    cannot prove (see :func:`ffd_tricubic_power_columns_shared_kernel`)."""
     d = mat34()
     for a0 in range(4):
         y = mat34()
         for b0 in range(4):
-            k = (3 - a0) * 16 + (3 - b0) * 4 + o
+            q = (3 - a0) * 4 + (3 - b0) + o
             for e in range(3):
-                z = vec4(coeffs[k + 3][e])
+                c = planes[e * 16 + q]
+                z = vec4(c[3])
                 for c0 in range(3):
-                    z = wp.cw_mul(z, u) + vec4(coeffs[k + 2 - c0][e])
+                    z = wp.cw_mul(z, u) + vec4(c[2 - c0])
                 if b0 == 0:
                     y[e] = z
                 else:
@@ -928,9 +938,8 @@ def power_columns(
 ):
     """The columns ``j, j + threads, ...`` below ``count`` of the ``(4, count)`` views ``rest`` ->
     ``points``: each column's 4 points are loaded while the previous column's are evaluated (the
-    loads in flight during its arithmetic). ``shift`` is 0 by value, 4 for a shared tile
-    (:func:`power_rows4`'s offset is ``(j >> 31) * shift``: 0, and a multiple of 4 vec3 keeps
-    the tile's loads 16-byte aligned)."""
+    loads in flight during its arithmetic). ``shift`` is 0 by value, 1 for a shared tile
+    (:func:`power_rows4`'s offset is ``(j >> 31) * shift``, 0 either way)."""
     rx, ry, rz = column_lanes(rest, wp.min(j, count - 1))
     while j < count:
         jn = j + threads
@@ -950,14 +959,14 @@ def power_columns(
 # views of the points (the points c + k n/4, k = 0..3, of column c: each lane's accesses are
 # coalesced across a warp), with no grid-stride loop; every point is taken as inside and
 # ffd_power_outside_kernel redoes the rest. Measured on an H100 at 10M points
-# (benchmarks/probe_ffd_lean.py): by value 0.100 ms, 81% of a device copy (the 4-points-a-thread
-# kernel with Warp's grid-stride loop and one index a point: 0.124 ms; uncapped 72 registers:
-# 0.104); from a device array through a shared tile 0.113 ms (global loads of the coefficients,
-# 8 points a thread: 0.201).
+# (benchmarks/probe_ffd_lean.py, bench_ffd.py): by value 0.100 ms, 80-81% of a device copy (the
+# earlier 4-points-a-thread kernel, with Warp's grid-stride loop and one index a point: 0.124 ms;
+# uncapped at 72 registers: 0.104); from a device array through a shared tile see RESULTS.md
+# (global loads of the coefficients, 8 points a thread: 0.201 ms).
 @wp.kernel(enable_backward=False, grid_stride=False, cuda_max_registers=64)
 def ffd_tricubic_power_columns_kernel(
     rest: wp.array2d(dtype=wp.vec3),
-    coeffs: mat64x3,
+    planes: mat48x4,
     center: wp.vec3,
     axes_inv: wp.mat33,
     count: int,
@@ -967,13 +976,13 @@ def ffd_tricubic_power_columns_kernel(
 ):
     """The power form with the coefficients by value (constant-bank operands, which ptxas keeps
     in uniform registers): 64 registers, 4 blocks of 256 threads an SM."""
-    power_columns(rest, coeffs, 0, center, axes_inv, count, threads, points, wp.tid())
+    power_columns(rest, planes, 0, center, axes_inv, count, threads, points, wp.tid())
 
 
-@wp.kernel(enable_backward=False, grid_stride=False)
+@wp.kernel(enable_backward=False, grid_stride=False, cuda_max_registers=72)
 def ffd_tricubic_power_columns_shared_kernel(
     rest: wp.array2d(dtype=wp.vec3),
-    coeffs: wp.array(dtype=wp.vec3),
+    planes: wp.array(dtype=wp.vec4),
     center: wp.vec3,
     axes_inv: wp.mat33,
     count: int,
@@ -982,14 +991,14 @@ def ffd_tricubic_power_columns_shared_kernel(
     points: wp.array2d(dtype=wp.vec3),
 ):
     """The power form with the coefficients in device memory (the graph-capturable path): each
-    block loads the 64 coefficients once into a shared-memory tile, which the threads read with
-    uniform-address 16-byte loads (48 a column instead of 192 global loads). Every thread of a
-    block must reach the tile load: launch a multiple of the block size. The run-time zero offset
-    of :func:`power_rows4` keeps ptxas from hoisting all 192 coefficients out of the loop into
-    registers (255 registers, 0.140 ms)."""
+    block loads the 48 coefficient rows once into a shared-memory tile, which the threads read with
+    uniform-address 16-byte loads (48 a column instead of 192 global loads), 72 registers. Every
+    thread of a block must reach the tile load: launch a multiple of the block size. The run-time
+    zero offset of :func:`power_rows4` keeps ptxas from hoisting all 192 coefficients out of the
+    loop into registers (255 registers, 0.140 ms)."""
     j = wp.tid()
-    tile = wp.tile_load(coeffs, shape=64, storage="shared", bounds_check=False)
-    power_columns(rest, tile, 4, center, axes_inv, count, threads, points, j)
+    tile = wp.tile_load(planes, shape=48, storage="shared", bounds_check=False)
+    power_columns(rest, tile, 1, center, axes_inv, count, threads, points, j)
 
 
 @wp.kernel(enable_backward=False)

@@ -34,6 +34,9 @@ WEIGHT_TOLERANCE = 1e-4  # |sum_j w_ij - 1| allowed without normalize=True
 _AFFINE_TOLERANCE = 1e-6  # |last row - (0, 0, 0, 1)| allowed in a skinning matrix
 # max |S_j - I| below which a joint counts as rigid in DQS: skipping S_j moves a point by at most
 # this much relative to its distance from the origin, so it stays at a few float32 ulps
+# CUDA threads a block of the per-vertex kernels: DQS k=4 at 10M vertices on an H100 0.221 ms at 128
+# against 0.228 at Warp's default 256 (LBS 0.234 / 0.235; benchmarks/probe_skinning_lean.py)
+VERTEX_BLOCK = 128
 _SCALE_TOLERANCE = 5e-7
 
 
@@ -418,7 +421,8 @@ class Skinning:
             joint_data = [self._dq, self._scale_rows, self._frame_scaled]
         inputs = [*rest, self._indices, self._weights, *joint_data]
         split = [True] * (len(rest) + 2) + [False] * len(joint_data) + [True] * len(outs)
-        cmds = [*joint, RecordedLaunch(vertex, n, inputs, outs, d, split).launch]
+        vertex_launch = RecordedLaunch(vertex, n, inputs, outs, d, split, block_dim=VERTEX_BLOCK)
+        cmds = [*joint, vertex_launch.launch]
         if len(self._commands) >= 8:  # a caller passing fresh arrays every frame: keep a few
             self._commands.pop(next(iter(self._commands)))
         self._commands[key] = (cmds, (M, points, normals))  # the arrays stay alive with their ids

@@ -52,6 +52,16 @@ _MAX_EXTRAPOLATION_GAIN = float(2**24)
 _FIT_RCOND = 1e-6
 
 
+def _planes(coeffs: Any) -> Any:
+    """The by-value power-form coefficients (a ``kernels.ffd.mat64x3``, row m = coefficient m) as
+    the CUDA column kernels' ``mat48x4``: row ``e * 16 + q`` = component e of coefficients 4q ..
+    4q + 3."""
+    from ..kernels.space import ffd as K
+
+    c = np.frombuffer(bytes(coeffs), dtype=np.float32).reshape(16, 4, 3)
+    return K.mat48x4.from_buffer_copy(np.ascontiguousarray(c.transpose(2, 0, 1)))
+
+
 # --------------------------------------------------------------------------- 1-D bases (numpy)
 @functools.lru_cache(maxsize=1)
 def _power_basis() -> np.ndarray:
@@ -583,6 +593,7 @@ class FFD:
         self._offsets_host32 = np.empty((lattice.control_point_count, 3), dtype=np.float32)
         self._offsets = wp.empty(lattice.control_point_count, dtype=wp.vec3, device=dev)
         self._coeffs: Any = None  # power-form coefficients of device-side control points
+        self._planes: Any = None  # the same, component-major (kernels.ffd.mat48x4 rows)
         self._commands: dict = {}  # recorded (and on the CPU, thread-split) launches per buffers
         self._out = wp.empty(n, dtype=wp.vec3, device=dev)
         self._normals_in: Any = None  # allocated on the first call with normals, then reused
@@ -642,6 +653,10 @@ class FFD:
             if host_param and self._power_path():  # straight to power-form coefficients
                 if self._coeffs is None:
                     self._coeffs = wp.empty(64, dtype=wp.vec3, device=self.device)
+                    self._planes = wp.empty(48, dtype=wp.vec4, device=self.device)
+                    self._planes_flat = wp.array(
+                        ptr=self._planes.ptr, dtype=wp.float32, shape=192, device=self.device
+                    )  # (a view: self._planes owns the memory)
                     self._power_basis = wp.array(
                         _power_basis().astype(np.float32), dtype=wp.float32, device=self.device
                     )
@@ -649,7 +664,7 @@ class FFD:
                     K.ffd_power_coefficients_kernel,
                     dim=64,
                     inputs=[control_points, self._rest_cp, self._power_basis],
-                    outputs=[self._coeffs],
+                    outputs=[self._coeffs, self._planes_flat],
                     device=self.device,
                 )
                 if self.device.is_cpu and not self.device.is_capturing:
@@ -825,7 +840,7 @@ class FFD:
             layout, L = self._block_lanes(param)
             n, dev = self.vertex_count, self.device
             nb = n // L
-            cmds = []  # (recorded launch, index of the offsets argument)
+            cmds = []  # (recorded launch, index of the offsets argument, its by-value layout or None)
             if nb and layout == "columns":
                 rest_c, points_c = (
                     wp.array(ptr=a.ptr, dtype=wp.vec3, shape=(L, nb), device=dev)
@@ -841,9 +856,10 @@ class FFD:
                 # the block (the shared tile's load needs every thread of a block)
                 per_device = dev.sm_count * 1024 if dev.is_cuda else nb + bd
                 threads = min(per_device, -(-nb // bd) * bd)
-                block_args = [rest_c, offsets, self._center32, self._axes_inv32, nb, threads]
+                planes = _planes(offsets) if param else self._planes
+                block_args = [rest_c, planes, self._center32, self._axes_inv32, nb, threads]
                 cmd = RecordedLaunch(block, threads, block_args, [points_c], dev, [False] * 7, block_dim=bd)
-                cmds.append((cmd, 1))
+                cmds.append((cmd, 1, _planes))
             elif nb:
                 rest_b, points_b = (
                     wp.array(ptr=a.ptr, dtype=K.mat8x3, shape=nb, device=dev) for a in (self._rest, points)
@@ -851,7 +867,7 @@ class FFD:
                 block = K.FFD_POWER_BLOCK_PARAM if param else K.FFD_POWER_BLOCK_ARRAY
                 block_args = [rest_b, offsets, self._center32, self._axes_inv32]
                 split = [True, False, False, False, True]
-                cmds.append((RecordedLaunch(block, nb, block_args, [points_b], dev, split, grain=L), 1))
+                cmds.append((RecordedLaunch(block, nb, block_args, [points_b], dev, split, grain=L), 1, None))
             if nb:  # either layout took every point as inside: redo those outside the box
                 outside = self._outside_blocks.get(L)
                 if outside is None:
@@ -864,21 +880,21 @@ class FFD:
                     fix_args = [outside, self._coords, self._rest, offsets]
                     fix_args += [self._origin32, self._axes32, float(self.falloff)]
                     split = [True] + [False] * 7
-                    cmds.append((RecordedLaunch(fix, len(outside), fix_args, [points], dev, split), 3))
+                    cmds.append((RecordedLaunch(fix, len(outside), fix_args, [points], dev, split), 3, None))
             if n > nb * L:
                 lo = nb * L
                 tail = [self._coords[lo:], self._rest[lo:], *args[2:]]
                 split = [True, True] + [False] * (len(args) - 2) + [True]
-                cmds.append((RecordedLaunch(kernel, n - lo, tail, [points[lo:]], dev, split), 2))
+                cmds.append((RecordedLaunch(kernel, n - lo, tail, [points[lo:]], dev, split), 2, None))
             if len(self._commands) >= 8:
                 self._commands.pop(next(iter(self._commands)))
             self._commands[key] = (cmds, (points, offsets))  # the views' memory and the ids stay valid
         else:
             cmds = entry[0]
-            if param:
-                for cmd, index in cmds:
-                    cmd.set_param(index, offsets)
-        for cmd, _ in cmds:
+            if param:  # this frame's coefficients, in the layout each launch takes
+                for cmd, index, layout in cmds:
+                    cmd.set_param(index, offsets if layout is None else layout(offsets))
+        for cmd, _, _ in cmds:
             cmd.launch()
 
     def _block_lanes(self, param: bool) -> tuple[str, int]:
