@@ -32,7 +32,7 @@ def lean4_value_kernel(
         ry[k] = x[1]
         rz[k] = x[2]
     s, t, u = centred_lanes(rx, ry, rz, center, axes_inv)
-    d = power_rows4(s, t, u, coeffs, 0)
+    d = power_rows4(s, t, u, coeffs)
     for k in range(4):
         points[k, j] = wp.vec3(rx[k] + d[0, k], ry[k] + d[1, k], rz[k] + d[2, k])
 
@@ -58,7 +58,7 @@ def lean4_tile_kernel(
             ry[k] = x[1]
             rz[k] = x[2]
         s, t, u = centred_lanes(rx, ry, rz, center, axes_inv)
-        d = power_rows4(s, t, u, c, 0)
+        d = power_rows4(s, t, u, c)
         for k in range(4):
             points[k, j] = wp.vec3(rx[k] + d[0, k], ry[k] + d[1, k], rz[k] + d[2, k])
 
@@ -121,7 +121,7 @@ def deform_store4(
     j: int,
 ):
     s, t, u = centred_lanes(rx, ry, rz, center, axes_inv)
-    d = power_rows4(s, t, u, coeffs, 0)
+    d = power_rows4(s, t, u, coeffs)
     for k in range(4):
         points[k, j] = wp.vec3(rx[k] + d[0, k], ry[k] + d[1, k], rz[k] + d[2, k])
 

@@ -881,13 +881,37 @@ mat34 = wp.types.matrix(shape=(3, 4), dtype=wp.float32)
 
 
 @wp.func
-def power_rows4(s: vec4, t: vec4, u: vec4, planes: Any, o: int) -> mat34:
+def power_rows4(s: vec4, t: vec4, u: vec4, coeffs: Any) -> mat34:
     """:func:`power_chain` for 4 lanes with the x, y and z chains as the rows of a 3x4 matrix, one
     component's Horner steps after the other (the order ptxas schedules into the fewest
-    registers), the coefficients read component-major (:data:`mat48x4`: ``planes[e * 16 + q +
-    o]`` holds the 4 coefficients of chain q, component e: one 16-byte load from a shared tile).
-    ``o`` is 0: a compile-time 0 by value, and for a shared tile a run-time 0 that the compiler
-    cannot prove (see :func:`ffd_tricubic_power_columns_shared_kernel`)."""
+    registers), ``coeffs`` as 64 rows of (x, y, z) (a by-value :data:`mat64x3`)."""
+    d = mat34()
+    for a0 in range(4):
+        y = mat34()
+        for b0 in range(4):
+            k = (3 - a0) * 16 + (3 - b0) * 4
+            for e in range(3):
+                z = vec4(coeffs[k + 3][e])
+                for c0 in range(3):
+                    z = wp.cw_mul(z, u) + vec4(coeffs[k + 2 - c0][e])
+                if b0 == 0:
+                    y[e] = z
+                else:
+                    y[e] = wp.cw_mul(y[e], t) + z
+        for e in range(3):
+            if a0 == 0:
+                d[e] = y[e]
+            else:
+                d[e] = wp.cw_mul(d[e], s) + y[e]
+    return d
+
+
+@wp.func
+def power_planes4(s: vec4, t: vec4, u: vec4, planes: Any, o: int) -> mat34:
+    """:func:`power_rows4` with the coefficients component-major (:data:`mat48x4` rows, here a
+    shared tile of 48 vec4: ``planes[e * 16 + q + o]`` holds component e of the 4 coefficients of
+    Horner chain q, one 16-byte load). ``o`` is a run-time 0 that the compiler cannot prove (see
+    :func:`ffd_tricubic_power_columns_shared_kernel`)."""
     d = mat34()
     for a0 in range(4):
         y = mat34()
@@ -925,48 +949,26 @@ def column_lanes(rest: wp.array2d(dtype=wp.vec3), j: int):
 
 
 @wp.func
-def power_columns(
-    rest: wp.array2d(dtype=wp.vec3),
-    coeffs: Any,
-    shift: int,
-    center: wp.vec3,
-    axes_inv: wp.mat33,
-    count: int,
-    threads: int,
-    points: wp.array2d(dtype=wp.vec3),
-    j: int,
-):
-    """The columns ``j, j + threads, ...`` below ``count`` of the ``(4, count)`` views ``rest`` ->
-    ``points``: each column's 4 points are loaded while the previous column's are evaluated (the
-    loads in flight during its arithmetic). ``shift`` is 0 by value, 1 for a shared tile
-    (:func:`power_rows4`'s offset is ``(j >> 31) * shift``, 0 either way)."""
-    rx, ry, rz = column_lanes(rest, wp.min(j, count - 1))
-    while j < count:
-        jn = j + threads
-        nx, ny, nz = column_lanes(rest, wp.min(jn, count - 1))
-        s, t, u = centred_lanes(rx, ry, rz, center, axes_inv)
-        d = power_rows4(s, t, u, coeffs, (j >> 31) * shift)
-        for k in range(4):
-            points[k, j] = wp.vec3(rx[k] + d[0, k], ry[k] + d[1, k], rz[k] + d[2, k])
-        rx = nx
-        ry = ny
-        rz = nz
-        j = jn
+def store_column(rx: vec4, ry: vec4, rz: vec4, d: mat34, points: wp.array2d(dtype=wp.vec3), j: int):
+    """``points[k, j] = x_k + d_k`` for the 4 points of column j (lanes rx, ry, rz)."""
+    for k in range(4):
+        points[k, j] = wp.vec3(rx[k] + d[0, k], ry[k] + d[1, k], rz[k] + d[2, k])
 
 
 # The CUDA power-form kernels (4 points a thread, persistent threads: see benchmarks/RESULTS.md,
-# issue 18). Thread j of ``threads`` takes the columns j, j + threads, ... of the (4, n // 4)
-# views of the points (the points c + k n/4, k = 0..3, of column c: each lane's accesses are
-# coalesced across a warp), with no grid-stride loop; every point is taken as inside and
-# ffd_power_outside_kernel redoes the rest. Measured on an H100 at 10M points
-# (benchmarks/probe_ffd_lean.py, bench_ffd.py): by value 0.100 ms, 80-81% of a device copy (the
-# earlier 4-points-a-thread kernel, with Warp's grid-stride loop and one index a point: 0.124 ms;
-# uncapped at 72 registers: 0.104); from a device array through a shared tile see RESULTS.md
-# (global loads of the coefficients, 8 points a thread: 0.201 ms).
+# issue 18). Thread j of ``threads`` takes the columns j, j + threads, ... below ``count`` of the
+# (4, n // 4) views of the points (the points c + k n/4, k = 0..3, of column c: each lane's
+# accesses are coalesced across a warp), loading each column's 4 points while the previous
+# column's are evaluated (the loads in flight during its arithmetic), with no grid-stride loop;
+# every point is taken as inside and ffd_power_outside_kernel redoes the rest. Measured on an H100
+# at 10M points (benchmarks/probe_ffd_lean.py): by value 0.100 ms, 81% of a device copy (the
+# earlier 4-points-a-thread kernel, with Warp's grid-stride loop and one index a point: 0.124 ms);
+# from a device array through the shared tile 0.103 ms (the earlier 8 points a thread with
+# global loads of the coefficients: 0.201 ms).
 @wp.kernel(enable_backward=False, grid_stride=False, cuda_max_registers=64)
 def ffd_tricubic_power_columns_kernel(
     rest: wp.array2d(dtype=wp.vec3),
-    planes: mat48x4,
+    coeffs: mat64x3,
     center: wp.vec3,
     axes_inv: wp.mat33,
     count: int,
@@ -974,12 +976,23 @@ def ffd_tricubic_power_columns_kernel(
     # outputs
     points: wp.array2d(dtype=wp.vec3),
 ):
-    """The power form with the coefficients by value (constant-bank operands, which ptxas keeps
-    in uniform registers): 64 registers, 4 blocks of 256 threads an SM."""
-    power_columns(rest, planes, 0, center, axes_inv, count, threads, points, wp.tid())
+    """The power form with the coefficients by value (constant-bank operands, which ptxas keeps in
+    uniform registers): 64 registers (uncapped 72: 0.104 ms), 4 blocks of 256 threads an SM; the
+    component-major layout of the shared kernel is slower here (0.104-0.105 ms)."""
+    j = wp.tid()
+    rx, ry, rz = column_lanes(rest, wp.min(j, count - 1))
+    while j < count:
+        jn = j + threads
+        nx, ny, nz = column_lanes(rest, wp.min(jn, count - 1))
+        s, t, u = centred_lanes(rx, ry, rz, center, axes_inv)
+        store_column(rx, ry, rz, power_rows4(s, t, u, coeffs), points, j)
+        rx = nx
+        ry = ny
+        rz = nz
+        j = jn
 
 
-@wp.kernel(enable_backward=False, grid_stride=False, cuda_max_registers=72)
+@wp.kernel(enable_backward=False, grid_stride=False, cuda_max_registers=80)
 def ffd_tricubic_power_columns_shared_kernel(
     rest: wp.array2d(dtype=wp.vec3),
     planes: wp.array(dtype=wp.vec4),
@@ -991,14 +1004,24 @@ def ffd_tricubic_power_columns_shared_kernel(
     points: wp.array2d(dtype=wp.vec3),
 ):
     """The power form with the coefficients in device memory (the graph-capturable path): each
-    block loads the 48 coefficient rows once into a shared-memory tile, which the threads read with
-    uniform-address 16-byte loads (48 a column instead of 192 global loads), 72 registers. Every
-    thread of a block must reach the tile load: launch a multiple of the block size. The run-time
-    zero offset of :func:`power_rows4` keeps ptxas from hoisting all 192 coefficients out of the
-    loop into registers (255 registers, 0.140 ms)."""
+    block loads the 48 component-major coefficient rows (:data:`mat48x4`) once into a shared-memory
+    tile, which the threads read with uniform-address 16-byte loads (48 a column instead of 192
+    global loads); 80 registers, 2 blocks of 256 threads an SM (72 registers or 4 blocks: 0.105-0.123
+    ms). Every thread of a block must reach the tile load: launch a multiple of the block size. The
+    run-time zero offset ``j >> 31`` of :func:`power_planes4` keeps ptxas from hoisting all 192
+    coefficients out of the loop into registers (255 registers, 0.140 ms)."""
     j = wp.tid()
     tile = wp.tile_load(planes, shape=48, storage="shared", bounds_check=False)
-    power_columns(rest, tile, 1, center, axes_inv, count, threads, points, j)
+    rx, ry, rz = column_lanes(rest, wp.min(j, count - 1))
+    while j < count:
+        jn = j + threads
+        nx, ny, nz = column_lanes(rest, wp.min(jn, count - 1))
+        s, t, u = centred_lanes(rx, ry, rz, center, axes_inv)
+        store_column(rx, ry, rz, power_planes4(s, t, u, tile, j >> 31), points, j)
+        rx = nx
+        ry = ny
+        rz = nz
+        j = jn
 
 
 @wp.kernel(enable_backward=False)

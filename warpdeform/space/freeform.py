@@ -38,9 +38,11 @@ MAX_BERNSTEIN_POINTS = 32  # kernels.ffd.MAX_BERNSTEIN_POINTS (kept here so Latt
 _MIN_RELATIVE_VOLUME = 1e-8  # |det M| / (|S| |T| |U|) below this is a degenerate lattice
 _INSIDE_TOLERANCE = 1e-9  # lattice units: points this close to the box count as inside
 _CHUNK = 1 << 15  # points per block in the numpy evaluation
-# CUDA threads a block of the "columns" power-form kernels, by value / through the shared tile
-# (the fastest of those measured by benchmarks/probe_ffd_lean.py on an H100)
-COLUMN_BLOCK = {True: 256, False: 128}
+# CUDA launches of the "columns" power-form kernels: threads a block, and resident threads an SM
+# by value (64 registers) / through the shared tile (80 registers): the fastest of the grids
+# measured by benchmarks/probe_ffd_lean.py on an H100
+COLUMN_BLOCK = 256
+COLUMN_THREADS_PER_SM = {True: 1024, False: 512}
 # The kernels run in float32: geometry beyond these magnitudes would over- or underflow there.
 _FLOAT32_LARGEST = 1e30  # points, origin, edge lengths, control-point displacements
 _FLOAT32_SMALLEST = 1e-30  # edge lengths
@@ -50,16 +52,6 @@ _FLOAT32_SMALLEST = 1e-30  # edge lengths
 _MAX_EXTRAPOLATION_GAIN = float(2**24)
 # FFD.fit: singular values below this fraction of the largest are treated as zero (truncated SVD)
 _FIT_RCOND = 1e-6
-
-
-def _planes(coeffs: Any) -> Any:
-    """The by-value power-form coefficients (a ``kernels.ffd.mat64x3``, row m = coefficient m) as
-    the CUDA column kernels' ``mat48x4``: row ``e * 16 + q`` = component e of coefficients 4q ..
-    4q + 3."""
-    from ..kernels.space import ffd as K
-
-    c = np.frombuffer(bytes(coeffs), dtype=np.float32).reshape(16, 4, 3)
-    return K.mat48x4.from_buffer_copy(np.ascontiguousarray(c.transpose(2, 0, 1)))
 
 
 # --------------------------------------------------------------------------- 1-D bases (numpy)
@@ -840,7 +832,7 @@ class FFD:
             layout, L = self._block_lanes(param)
             n, dev = self.vertex_count, self.device
             nb = n // L
-            cmds = []  # (recorded launch, index of the offsets argument, its by-value layout or None)
+            cmds = []  # (recorded launch, index of the offsets argument)
             if nb and layout == "columns":
                 rest_c, points_c = (
                     wp.array(ptr=a.ptr, dtype=wp.vec3, shape=(L, nb), device=dev)
@@ -851,15 +843,15 @@ class FFD:
                     if param
                     else K.ffd_tricubic_power_columns_shared_kernel
                 )
-                bd = COLUMN_BLOCK[param]
-                # persistent threads: as many as an SM holds at 64 registers (1,024), a multiple of
-                # the block (the shared tile's load needs every thread of a block)
-                per_device = dev.sm_count * 1024 if dev.is_cuda else nb + bd
+                bd = COLUMN_BLOCK
+                # persistent threads, a multiple of the block (the shared tile's load needs every
+                # thread of a block)
+                per_device = dev.sm_count * COLUMN_THREADS_PER_SM[param] if dev.is_cuda else nb + bd
                 threads = min(per_device, -(-nb // bd) * bd)
-                planes = _planes(offsets) if param else self._planes
-                block_args = [rest_c, planes, self._center32, self._axes_inv32, nb, threads]
+                coeffs = offsets if param else self._planes  # by value: (64, 3); else component-major
+                block_args = [rest_c, coeffs, self._center32, self._axes_inv32, nb, threads]
                 cmd = RecordedLaunch(block, threads, block_args, [points_c], dev, [False] * 7, block_dim=bd)
-                cmds.append((cmd, 1, _planes))
+                cmds.append((cmd, 1))
             elif nb:
                 rest_b, points_b = (
                     wp.array(ptr=a.ptr, dtype=K.mat8x3, shape=nb, device=dev) for a in (self._rest, points)
@@ -867,7 +859,7 @@ class FFD:
                 block = K.FFD_POWER_BLOCK_PARAM if param else K.FFD_POWER_BLOCK_ARRAY
                 block_args = [rest_b, offsets, self._center32, self._axes_inv32]
                 split = [True, False, False, False, True]
-                cmds.append((RecordedLaunch(block, nb, block_args, [points_b], dev, split, grain=L), 1, None))
+                cmds.append((RecordedLaunch(block, nb, block_args, [points_b], dev, split, grain=L), 1))
             if nb:  # either layout took every point as inside: redo those outside the box
                 outside = self._outside_blocks.get(L)
                 if outside is None:
@@ -880,21 +872,21 @@ class FFD:
                     fix_args = [outside, self._coords, self._rest, offsets]
                     fix_args += [self._origin32, self._axes32, float(self.falloff)]
                     split = [True] + [False] * 7
-                    cmds.append((RecordedLaunch(fix, len(outside), fix_args, [points], dev, split), 3, None))
+                    cmds.append((RecordedLaunch(fix, len(outside), fix_args, [points], dev, split), 3))
             if n > nb * L:
                 lo = nb * L
                 tail = [self._coords[lo:], self._rest[lo:], *args[2:]]
                 split = [True, True] + [False] * (len(args) - 2) + [True]
-                cmds.append((RecordedLaunch(kernel, n - lo, tail, [points[lo:]], dev, split), 2, None))
+                cmds.append((RecordedLaunch(kernel, n - lo, tail, [points[lo:]], dev, split), 2))
             if len(self._commands) >= 8:
                 self._commands.pop(next(iter(self._commands)))
             self._commands[key] = (cmds, (points, offsets))  # the views' memory and the ids stay valid
         else:
             cmds = entry[0]
-            if param:  # this frame's coefficients, in the layout each launch takes
-                for cmd, index, layout in cmds:
-                    cmd.set_param(index, offsets if layout is None else layout(offsets))
-        for cmd, _, _ in cmds:
+            if param:
+                for cmd, index in cmds:
+                    cmd.set_param(index, offsets)
+        for cmd, _ in cmds:
             cmd.launch()
 
     def _block_lanes(self, param: bool) -> tuple[str, int]:
