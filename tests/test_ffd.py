@@ -170,6 +170,32 @@ def test_cpu_power_blocks_cover_every_point(monkeypatch, count, outside, layout)
         launch.set_cpu_threads(None)
 
 
+@pytest.mark.parametrize("count", [4, 9, 203, 1031])
+@pytest.mark.parametrize("outside", ["falloff", "keep"])
+def test_cpu_device_coefficients_through_the_shared_tile_kernel(count, outside):
+    """The CUDA path of device control points, run on the CPU: the coefficients kernel writes the
+    (64,) coefficients and their component-major planes (48 vec4: row e * 16 + q = component e of
+    coefficients 4q .. 4q + 3), and the columns kernel that reads the planes through a shared tile
+    (with the outside and tail launches reading the array) matches the oracle."""
+    rng = np.random.default_rng(43)
+    lat = random_lattice(rng)
+    pts = ref.to_world(rng.uniform(-0.4, 1.4, size=(count, 3)), lat.origin, lat.axes)
+    falloff = 0.6 if outside == "falloff" else 0.0
+    f = FFD(lat, pts, outside=outside, falloff=falloff, device="cpu")
+    f._block_layout = "columns"
+    for frame in range(2):
+        cp = displaced(rng, lat)
+        want = ref.deform(pts, lat.origin, lat.axes, cp, "bernstein", outside, falloff)
+        dev_cp = wp.array(cp.reshape(-1, 3), dtype=wp.vec3, device="cpu")
+        f._offsets_device(dev_cp, host_param=True)  # fills the device coefficients and planes
+        coeffs = f._coeffs.numpy()
+        planes = f._planes.numpy().reshape(3, 16, 4)
+        assert np.array_equal(planes, coeffs.reshape(16, 4, 3).transpose(2, 0, 1))
+        out = wp.empty(count, dtype=wp.vec3, device="cpu")
+        f._launch(f._coeffs, out)
+        assert_close(out.numpy(), want, point_tol(cp), f"{count} points, frame {frame}")
+
+
 @pytest.mark.parametrize(
     "path, shape, basis",
     [
