@@ -881,44 +881,35 @@ mat34 = wp.types.matrix(shape=(3, 4), dtype=wp.float32)
 
 
 @wp.func
-def power_rows4(s: vec4, t: vec4, u: vec4, coeffs: Any) -> mat34:
-    """:func:`power_chain` for 4 lanes with the x, y and z chains as the rows of a 3x4 matrix, one
-    component's Horner steps after the other (the order ptxas schedules into the fewest
-    registers), ``coeffs`` as 64 rows of (x, y, z) (a by-value :data:`mat64x3`)."""
-    d = mat34()
-    for a0 in range(4):
-        y = mat34()
-        for b0 in range(4):
-            k = (3 - a0) * 16 + (3 - b0) * 4
-            for e in range(3):
-                z = vec4(coeffs[k + 3][e])
-                for c0 in range(3):
-                    z = wp.cw_mul(z, u) + vec4(coeffs[k + 2 - c0][e])
-                if b0 == 0:
-                    y[e] = z
-                else:
-                    y[e] = wp.cw_mul(y[e], t) + z
-        for e in range(3):
-            if a0 == 0:
-                d[e] = y[e]
-            else:
-                d[e] = wp.cw_mul(d[e], s) + y[e]
-    return d
+def chain_coefficients(coeffs: mat64x3, q: int, e: int) -> vec4:
+    """Component e of the 4 coefficients ``4q .. 4q + 3`` of Horner chain q, from the (64, 3)
+    by-value layout."""
+    k = 4 * q
+    return vec4(coeffs[k][e], coeffs[k + 1][e], coeffs[k + 2][e], coeffs[k + 3][e])
 
 
 @wp.func
-def power_planes4(s: vec4, t: vec4, u: vec4, planes: Any, o: int) -> mat34:
-    """:func:`power_rows4` with the coefficients component-major (:data:`mat48x4` rows, here a
-    shared tile of 48 vec4: ``planes[e * 16 + q + o]`` holds component e of the 4 coefficients of
-    Horner chain q, one 16-byte load). ``o`` is a run-time 0 that the compiler cannot prove (see
-    :func:`ffd_tricubic_power_columns_shared_kernel`)."""
+def chain_coefficients(planes: Any, q: int, e: int) -> vec4:
+    """The same from the component-major layout (:data:`mat48x4` rows, here a shared tile of 48
+    vec4): one 16-byte load."""
+    return planes[e * 16 + q]
+
+
+@wp.func
+def power_rows4(s: vec4, t: vec4, u: vec4, coeffs: Any, o: int) -> mat34:
+    """:func:`power_chain` for 4 lanes with the x, y and z chains as the rows of a 3x4 matrix, one
+    component's Horner steps after the other (the order ptxas schedules into the fewest
+    registers), each chain's coefficients from :func:`chain_coefficients` (by value the (64, 3)
+    :data:`mat64x3`; through a shared tile the component-major rows). ``o`` offsets the chain
+    index: 0, by value a compile-time 0 and for the tile a run-time 0 that the compiler cannot
+    prove (see :func:`ffd_tricubic_power_columns_shared_kernel`)."""
     d = mat34()
     for a0 in range(4):
         y = mat34()
         for b0 in range(4):
             q = (3 - a0) * 4 + (3 - b0) + o
             for e in range(3):
-                c = planes[e * 16 + q]
+                c = chain_coefficients(coeffs, q, e)
                 z = vec4(c[3])
                 for c0 in range(3):
                     z = wp.cw_mul(z, u) + vec4(c[2 - c0])
@@ -985,7 +976,7 @@ def ffd_tricubic_power_columns_kernel(
         jn = j + threads
         nx, ny, nz = column_lanes(rest, wp.min(jn, count - 1))
         s, t, u = centred_lanes(rx, ry, rz, center, axes_inv)
-        store_column(rx, ry, rz, power_rows4(s, t, u, coeffs), points, j)
+        store_column(rx, ry, rz, power_rows4(s, t, u, coeffs, 0), points, j)
         rx = nx
         ry = ny
         rz = nz
@@ -1008,7 +999,7 @@ def ffd_tricubic_power_columns_shared_kernel(
     tile, which the threads read with uniform-address 16-byte loads (48 a column instead of 192
     global loads); 80 registers, 2 blocks of 256 threads an SM (72 registers or 4 blocks: 0.105-0.123
     ms). Every thread of a block must reach the tile load: launch a multiple of the block size. The
-    run-time zero offset ``j >> 31`` of :func:`power_planes4` keeps ptxas from hoisting all 192
+    run-time zero offset ``j >> 31`` of :func:`power_rows4` keeps ptxas from hoisting all 192
     coefficients out of the loop into registers (255 registers, 0.140 ms)."""
     j = wp.tid()
     tile = wp.tile_load(planes, shape=48, storage="shared", bounds_check=False)
@@ -1017,7 +1008,7 @@ def ffd_tricubic_power_columns_shared_kernel(
         jn = j + threads
         nx, ny, nz = column_lanes(rest, wp.min(jn, count - 1))
         s, t, u = centred_lanes(rx, ry, rz, center, axes_inv)
-        store_column(rx, ry, rz, power_planes4(s, t, u, tile, j >> 31), points, j)
+        store_column(rx, ry, rz, power_rows4(s, t, u, tile, j >> 31), points, j)
         rx = nx
         ry = ny
         rz = nz
