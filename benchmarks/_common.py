@@ -69,6 +69,27 @@ def batch_time(fn: Callable, sync: Callable, *, calls: int = 20, batches: int = 
     return statistics.median(times)
 
 
+def probe_device(name: str) -> tuple[Any, float, Callable]:
+    """For the ``probe_*.py`` scripts: initialize Warp, return the device ``name``, its copy
+    bandwidth (bytes/s, printed) and a function that synchronizes it."""
+    import warp as wp
+
+    wp.init()
+    dev = wp.get_device(name)
+    copy = copy_bandwidth(dev)
+    print(f"device {dev.name}: copy {copy / 1e9:,.0f} GB/s")
+    return dev, copy, lambda: wp.synchronize_device(dev)
+
+
+def probe_line(n: int, kind: str, seconds: float, bytes_per_item: int, copy: float, err: float) -> str:
+    """One probe result: ms a call, effective bandwidth, share of the copy, deviation."""
+    bw = bytes_per_item * n / seconds
+    return (
+        f"n={n:>11,} {kind:36} {seconds * 1e3:8.3f} ms {bw / 1e9:7,.0f} GB/s "
+        f"{bw / copy:5.0%} of copy  max deviation {err:.1e}"
+    )
+
+
 def copy_bandwidth(device: Any, *, mib: int = 256, repeats: int = 20) -> float:
     """Bytes per second of a device-to-device ``wp.copy`` of a ``mib``-MiB array, read and write
     both counted (2 x bytes / time), median of 3 batches of ``repeats`` queued copies: the memory

@@ -91,7 +91,7 @@ for name in "${names[@]}"; do
           --section SchedulerStats --section ComputeWorkloadAnalysis --section MemoryWorkloadAnalysis \
           python3 benchmarks/probe_ffd_blocks.py --device cuda:0 --sizes 10000000 2>&1 | tee "$out/ncu-$k.txt"
       done ;;
-    probe-lean)  # FFD's lean candidates (ffd_candidates.py) against the library's block kernels
+    probe-lean)  # FFD's CUDA column kernels: grids, register caps, one column a thread (ffd_candidates.py); PROBE_ARGS="--match ..."
       timeout 300 python3 benchmarks/probe_ffd_lean.py --device cuda:0 --sizes 10000000 ${PROBE_ARGS:-} 2>&1 | tee "$out/probe_lean.txt" ;;
     ncu-lean)  # Nsight Compute on the library's CUDA power-form kernels (by value, shared tile), 10M points
       for k in ffd_tricubic_power_columns_kernel ffd_tricubic_power_columns_shared_kernel; do
@@ -99,9 +99,9 @@ for name in "${names[@]}"; do
           --section SpeedOfLight --section LaunchStats --section Occupancy --section WarpStateStats \
           --section SchedulerStats --section MemoryWorkloadAnalysis \
           python3 benchmarks/probe_ffd_lean.py --device cuda:0 --sizes 10000000 \
-          --only "library value,library device" 2>&1 | tee "$out/ncu-$k.txt"
+          --match "(deform)" 2>&1 | tee "$out/ncu-$k.txt"
       done ;;
-    probe-skinning)  # LBS / DQS k=4 at 10M: the library's vertex kernels against skinning_candidates.py
+    probe-skinning)  # LBS / DQS k=4 at 10M: the library's vertex kernels by block size, and with the grid-stride loop
       timeout 150 python3 benchmarks/probe_skinning_lean.py --device cuda:0 --sizes 10000000 2>&1 | tee "$out/probe_skinning.txt" ;;
     eigen)  # Table 1 on the device (the first run fills the eigenbasis cache: cold eigensolves)
       timeout 200 python3 benchmarks/bench_eigen.py --device cuda:0 --repeats 5 --meshes armadillo-25k 2>&1 | tee "$out/eigen.txt" ;;

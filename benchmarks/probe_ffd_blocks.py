@@ -27,7 +27,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from _common import batch_time, copy_bandwidth  # noqa: E402
+from _common import batch_time, probe_device, probe_line  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -39,12 +39,8 @@ def main(argv=None) -> int:
 
     import warpdeform as wd
 
-    wp.init()
-    dev = wp.get_device(args.device)
-    copy = copy_bandwidth(dev)
-    print(f"device {dev.name}: copy {copy / 1e9:,.0f} GB/s")
+    dev, copy, sync = probe_device(args.device)
     rng = np.random.default_rng(0)
-    sync = lambda: wp.synchronize_device(dev)  # noqa: E731
     for n in (int(s) for s in args.sizes.split(",")):
         lattice = wd.Lattice(np.zeros(3), np.diag([2.0, 2.0, 2.0]), (4, 4, 4))
         ffd = wd.FFD(lattice, rng.uniform(0.1, 1.9, (n, 3)), device=dev)
@@ -65,15 +61,8 @@ def main(argv=None) -> int:
                 ffd.deform(arg, out=out)
                 err = float(np.abs(out.numpy() - ref).max())
                 t = batch_time(lambda arg=arg: ffd.deform(arg, out=out), sync, calls=20, batches=5)
-                report(n, kind, label, t, err, copy)
+                print(probe_line(n, f"{kind} {label}", t, 24, copy, err))
     return 0
-
-
-def report(n: int, kind: str, label: str, t: float, err: float, copy: float) -> None:
-    print(
-        f"n={n:>11,} {kind:16} {label:10} {t * 1e3:8.3f} ms {24 * n / t / 1e9:7,.0f} GB/s "
-        f"{24 * n / t / copy:5.0%} of copy  max deviation {err:.1e}"
-    )
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
-"""LBS / DQS at k = 4 on CUDA, 10M vertices, 64 joints: the library's vertex kernels against the
-candidates of ``skinning_candidates.py`` (no grid-stride loop; persistent threads with the next
-vertex's loads in flight), each launch recorded once and replayed (20 queued, median of 5).
+"""LBS / DQS at k = 4 on CUDA, 10M vertices, 64 joints: the library's vertex kernels (no
+grid-stride loop) at several block sizes against the same kernels with Warp's grid-stride loop
+(``skinning_candidates.py``), each launch recorded once and replayed (20 queued, median of 5).
 
     python benchmarks/probe_skinning_lean.py [--device cuda:0] [--sizes 10000000]
 
@@ -19,7 +19,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from _common import batch_time, copy_bandwidth  # noqa: E402
+from _common import batch_time, probe_device, probe_line  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -32,12 +32,8 @@ def main(argv=None) -> int:
     import warp as wp
     from warpdeform.kernels.skinning.blend import VERTEX_KERNELS
 
-    wp.init()
-    dev = wp.get_device(args.device)
-    copy = copy_bandwidth(dev)
-    print(f"device {dev.name}: copy {copy / 1e9:,.0f} GB/s")
+    dev, copy, sync = probe_device(args.device)
     rng = np.random.default_rng(0)
-    sync = lambda: wp.synchronize_device(dev)  # noqa: E731
     J = args.joints
     for n in (int(s) for s in args.sizes.split(",")):
         w = rng.uniform(0.0, 1.0, (n, 4)).astype(np.float32)
@@ -55,7 +51,6 @@ def main(argv=None) -> int:
         scale_rows = wp.zeros((J, 3), dtype=wp.vec4, device=dev)
         flag = wp.zeros(1, dtype=wp.int32, device=dev)
         out = wp.empty(n, dtype=wp.vec3, device=dev)
-        sms = dev.sm_count if dev.is_cuda else 1
 
         def recorded(kernel, dim, inputs, block_dim=256):
             cmd = wp.launch(
@@ -71,19 +66,10 @@ def main(argv=None) -> int:
 
         for method in ("lbs", "dqs"):
             table = rows if method == "lbs" else dq
-            lib_inputs = [rest, idx, wts, table] + ([scale_rows, flag] if method == "dqs" else [])
+            inputs = [rest, idx, wts, table] + ([scale_rows, flag] if method == "dqs" else [])
             lib = VERTEX_KERNELS[(method, False, "vec4")]
-            cases = {f"library {method}": recorded(lib, n, lib_inputs)}
-            cases[f"library {method} b128"] = recorded(lib, n, lib_inputs, 128)
-            lean = C.lbs_lean_kernel if method == "lbs" else C.dqs_lean_kernel
-            pipe = C.lbs_pipe_kernel if method == "lbs" else C.dqs_pipe_kernel
-            for b in (128, 256):
-                cases[f"{method} lean b{b}"] = recorded(lean, n, [rest, idx, wts, table], b)
-            for per_sm, b in ((8, 256), (4, 256), (16, 128), (8, 128)):
-                threads = sms * per_sm * b
-                cases[f"{method} pipe {per_sm}x{b}/SM"] = recorded(
-                    pipe, threads, [rest, idx, wts, table, n, threads], b
-                )
+            cases = {f"library {method} b{b}": recorded(lib, n, inputs, b) for b in (128, 256, 64)}
+            cases[f"{method} grid-stride b256"] = recorded(C.GRID_STRIDE[method], n, inputs)
             ref = None
             for kind, fn in cases.items():
                 out.zero_()
@@ -92,11 +78,7 @@ def main(argv=None) -> int:
                 ref = got if ref is None else ref
                 err = float(np.abs(got - ref).max())
                 t = batch_time(fn, sync, calls=20, batches=5)
-                print(
-                    f"n={n:>11,} {kind:28} {t * 1e3:8.3f} ms {56 * n / t / 1e9:7,.0f} GB/s "
-                    f"{56 * n / t / copy:5.0%} of copy  max deviation {err:.1e}",
-                    flush=True,
-                )
+                print(probe_line(n, kind, t, 56, copy, err), flush=True)
     return 0
 
 
