@@ -50,9 +50,9 @@ OUTSIDE_FALLOFF = wp.constant(2)
 
 # the 64 control-point offsets of a 4x4x4 lattice as one kernel parameter (see FFD_DEFORM["tricubic-param"])
 mat64x3 = wp.types.matrix(shape=(64, 3), dtype=wp.float32)
-# the same 192 power-form coefficients component-major, for the CUDA column kernels: row
-# ``e * 16 + q`` holds the x, y or z (e = 0, 1, 2) of coefficients 4q .. 4q + 3 (one Horner chain)
-mat48x4 = wp.types.matrix(shape=(48, 4), dtype=wp.float32)
+# (the CUDA shared-tile column kernel reads the same 192 power-form coefficients component-major,
+# as 48 vec4 "planes": row ``e * 16 + q`` holds the x, y or z (e = 0, 1, 2) of coefficients
+# 4q .. 4q + 3, one Horner chain; ffd_power_coefficients_kernel writes them)
 
 # largest float32 below 1: a falloff-band weight never reads as "inside"
 BAND_WEIGHT_MAX = wp.constant(0.99999994)
@@ -741,7 +741,7 @@ def ffd_power_coefficients_kernel(
     """coeffs[m] = sum_l basis[m, l] (P_l - P^rest_l): the centred power-basis coefficients of a
     4x4x4 lattice whose control points live on the device (64 threads, ``basis`` 64 x 64), also
     written component-major to ``planes`` (192 floats, ``planes[e * 64 + m] = coeffs[m][e]``: the
-    :data:`mat48x4` layout of the CUDA column kernels). The sum is unrolled (constant trip
+    48-vec4 planes of the CUDA shared-tile column kernel). The sum is unrolled (constant trip
     counts), so its 64 independent loads are in flight together rather than one at a time."""
     m = wp.tid()
     acc = wp.vec3(0.0, 0.0, 0.0)
@@ -890,8 +890,8 @@ def chain_coefficients(coeffs: mat64x3, q: int, e: int) -> vec4:
 
 @wp.func
 def chain_coefficients(planes: Any, q: int, e: int) -> vec4:
-    """The same from the component-major layout (:data:`mat48x4` rows, here a shared tile of 48
-    vec4): one 16-byte load."""
+    """The same from the component-major planes (a shared tile of 48 vec4, row ``e * 16 + q``):
+    one 16-byte load."""
     return planes[e * 16 + q]
 
 
@@ -995,7 +995,7 @@ def ffd_tricubic_power_columns_shared_kernel(
     points: wp.array2d(dtype=wp.vec3),
 ):
     """The power form with the coefficients in device memory (the graph-capturable path): each
-    block loads the 48 component-major coefficient rows (:data:`mat48x4`) once into a shared-memory
+    block loads the 48 component-major coefficient rows (vec4 planes) once into a shared-memory
     tile, which the threads read with uniform-address 16-byte loads (48 a column instead of 192
     global loads); 80 registers, 2 blocks of 256 threads an SM (72 registers or 4 blocks: 0.105-0.123
     ms). Every thread of a block must reach the tile load: launch a multiple of the block size. The

@@ -585,7 +585,7 @@ class FFD:
         self._offsets_host32 = np.empty((lattice.control_point_count, 3), dtype=np.float32)
         self._offsets = wp.empty(lattice.control_point_count, dtype=wp.vec3, device=dev)
         self._coeffs: Any = None  # power-form coefficients of device-side control points
-        self._planes: Any = None  # the same, component-major (kernels.ffd.mat48x4 rows)
+        self._planes: Any = None  # the same, component-major (48 vec4 planes, see kernels.space.ffd)
         self._commands: dict = {}  # recorded (and on the CPU, thread-split) launches per buffers
         self._out = wp.empty(n, dtype=wp.vec3, device=dev)
         self._normals_in: Any = None  # allocated on the first call with normals, then reused
@@ -594,7 +594,7 @@ class FFD:
         # the power form's points that the block kernels redo, by points a thread (see _launch_blocks)
         self._outside_blocks: dict[int, Any] = {}
         # The several-points-a-thread kernels on CUDA: None = always (4 points a thread, persistent
-        # threads: 0.135 -> 0.100 ms by value, 0.415 -> 0.113 ms from the device at 10M points on an
+        # threads: 0.135 -> 0.100 ms by value, 0.415 -> 0.104 ms from the device at 10M points on an
         # H100); False forces the one-point kernel (benchmarks/probe_ffd_lean.py)
         self._blocks_on_device: bool | None = None
         # their layout: None = "columns" on CUDA (thread j takes the columns j, j + T, ... of the
